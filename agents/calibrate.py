@@ -1,4 +1,4 @@
-"""Calibrate the ``default`` preset (result: preset ``chapter5``) against the thesis's integration test (CleanRL-style, one file).
+"""Calibrate the ``uncalibrated`` preset (result: preset ``default``) against the thesis's integration test (CleanRL-style, one file).
 
     .venv/bin/python agents/calibrate.py                      # fit from the documented start, then report
     .venv/bin/python agents/calibrate.py --method de          # global search (slower) before the local fit
@@ -57,7 +57,8 @@ class Args:
     fit: bool = True
     """run the fit (``--no-fit``: only report the preset given by --preset)"""
     preset: str = "default"
-    """preset (or YAML file) to report, and whose values start the fit when --start is preset"""
+    """preset (or YAML file) to report, and whose values start the fit when --start is preset (the fit
+    replaces every fitted value, so fitting on ``default`` or ``uncalibrated`` gives the same result)"""
     start: str = "documented"
     """fit start: "documented" (the physical reference values below), "preset" (the preset's own),
     or a calibration.json written by an earlier run"""

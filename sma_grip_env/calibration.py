@@ -97,7 +97,7 @@ THESIS_EXPERIMENT: dict[str, Target] = {
 }
 
 
-def simulate_experiment(preset: str | Preset = "chapter5", scene: str | S.Scene = "full", dt_s: float = 0.01,
+def simulate_experiment(preset: str | Preset = "default", scene: str | S.Scene = "full", dt_s: float = 0.01,
                         duration_s: float = DURATION_S, current_A: float = CURRENT_A,
                         on_time_s: float = ON_TIME_S, release_s: float | None = None) -> dict[str, np.ndarray]:
     """Trajectory of the integration test: arrays over t = 0, dt, ..., duration.
@@ -196,7 +196,7 @@ def measure(traj: dict[str, np.ndarray], on_time_s: float = ON_TIME_S) -> dict[s
     }
 
 
-def measure_experiment(preset: str | Preset = "chapter5", scene: str | S.Scene = "full", dt_s: float = 0.01,
+def measure_experiment(preset: str | Preset = "default", scene: str | S.Scene = "full", dt_s: float = 0.01,
                        duration_s: float = DURATION_S) -> dict[str, float]:
     """Simulate the integration test (1.7 A for 3 s from delta0 = 90 mm) and measure it."""
     return measure(simulate_experiment(preset, scene, dt_s, duration_s))
@@ -282,7 +282,7 @@ def residuals(measured: dict[str, float], targets: dict[str, tuple[float, float,
     return np.array(out)
 
 
-def preset_with(values: dict[str, float], base: str | Preset = "default", name: str | None = None,
+def preset_with(values: dict[str, float], base: str | Preset = "uncalibrated", name: str | None = None,
                 status: str = "assumed", note: str = "") -> Preset:
     """``base`` with ``{"sub.field": value}`` applied (validated); sources get ``status``."""
     from .params import Source, override
@@ -369,7 +369,7 @@ def _stage_kernel(y, u, h, n_sub, fm, fo, coriolis, relax, out_y):
     return out_y
 
 
-def finger_force_displacement(preset: str | Preset = "chapter5", pull_mm: float = 44.5, pull_s: float = 3.0,
+def finger_force_displacement(preset: str | Preset = "default", pull_mm: float = 44.5, pull_s: float = 3.0,
                               hold_s: float = 8.0, return_s: float = 20.0, rest_s: float = 10.0,
                               stage_N_m: float = 2e4, dt_s: float = 0.01) -> dict[str, np.ndarray]:
     """The finger's own force-displacement loop (like thesis Fig. 2.7 / 5.1a): a stiff

@@ -466,6 +466,35 @@ def equilibrium_theta(xi, model: Model, theta0=None):
     return out.reshape(xi.shape + (3,))
 
 
+@njit
+def _hold_xi_kernel(y, xi, n, h, method, fm, fo, coriolis, relax):
+    for k in range(n):
+        y = step_by_method(method, finger_rhs, finger_jac, finger_dfdt, k * h, y, h,
+                           (xi, xi, k * h, h, fm, fo, coriolis, relax))
+    return y
+
+
+def theta_after_holding(xi: float, duration_s: float, model: Model, state: State | None = None) -> np.ndarray:
+    """Joint angles (3,) after holding the austenite fraction at ``xi`` for ``duration_s``
+    from ``state`` (default: at rest in the cold equilibrium), with the scene's finger
+    integrator. With elastic flexures this tends to :func:`equilibrium_theta`; with the
+    hysteretic (Eyring SLS) flexures the finger creeps toward it only logarithmically.
+    A quasi-static scene returns the static equilibrium."""
+    if not (math.isfinite(duration_s) and duration_s >= 0):
+        raise ParameterError(f"duration must be finite and >= 0, got {duration_s!r}")
+    sc = model.scene
+    if not sc.finger_dynamics:
+        return equilibrium_theta(float(xi), model)
+    st = initial_state(model, (1,), xi=0.0) if state is None else state
+    y = _pack(st, model, 1)[0]
+    n = max(1, math.ceil(duration_s / sc.substep_s - 1e-9))
+    y = _hold_xi_kernel(y, float(xi), n, duration_s / n, METHODS[sc.integrator], model.finger, model.force,
+                        sc.coriolis, model.relax)
+    if not np.all(np.isfinite(y)):
+        raise FloatingPointError("non-finite finger state while holding xi")
+    return fg.theta_from_q(y[0:3])
+
+
 def initial_state(model: Model, batch_shape=(), T_K=None, xi=None) -> State:
     """At rest in static equilibrium (gravity, tendon) at temperature T (default ambient).
 

@@ -16,11 +16,10 @@ from sma_grip_env.envs.vector_env import SMAGripVectorEnv
 
 BASELINES = controller_names()            # every controller but ppo
 # 3 cycles, not randomized (deterministic episodes); 60 s is plenty for 3 cycles of any controller that works
-DEFAULT = ev.env_kwargs_for("default", max_episode_s=60.0)
+DEFAULT = ev.env_kwargs_for("default", max_episode_s=90.0)
 # The default preset is not calibrated yet: at 1.7 A the model wire heats too slowly and
 # after 3 s it is only ~22 % austenitic, so the thesis experiment's pulse never closes the
 # finger (the thesis finger actuated within 3.25 s). Expected to pass once calibrated.
-UNCALIBRATED = {"thesis-1.7A-3s"}
 
 
 @pytest.fixture(scope="module")
@@ -120,9 +119,7 @@ def test_pwm_duty_average():
 
 # --------------------------------------------------------------------------- the cycle
 
-@pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.xfail(
-    reason="default preset not calibrated: 1.7 A x 3 s does not close the model finger", strict=False))
-    if n in UNCALIBRATED else n for n in BASELINES])
+@pytest.mark.parametrize("name", BASELINES)
 def test_every_controller_completes_a_cycle_on_default(default_runs, name):
     ep = default_runs[name].episodes[0]
     assert len(ep.cycles) >= 1

@@ -13,6 +13,7 @@ from sma_grip_env.params import (
     DEFAULT,
     PRESETS,
     THESIS,
+    UNCALIBRATED,
     KineticsParams,
     ParameterError,
     Source,
@@ -63,7 +64,7 @@ def _same(a, b):
     return a == pytest.approx(b, rel=1e-12, abs=0.0)
 
 
-@pytest.mark.parametrize("preset", [THESIS, DEFAULT], ids=lambda p: p.name)
+@pytest.mark.parametrize("preset", [THESIS, DEFAULT, UNCALIBRATED], ids=lambda p: p.name)
 def test_every_field_has_a_source(preset):
     """SPEC §4: a source and a status for every value."""
     flat = preset.flat()
@@ -79,9 +80,24 @@ def test_thesis_preset_pins_spec_numbers(key):
     assert _same(THESIS.flat()[key], THESIS_SPEC[key]), (key, THESIS.flat()[key], THESIS_SPEC[key])
 
 
+@pytest.mark.parametrize("preset", [DEFAULT, UNCALIBRATED], ids=lambda p: p.name)
 @pytest.mark.parametrize("key", sorted(DEFAULT_SPEC))
-def test_default_preset_matches_spec(key):
-    assert _same(DEFAULT.flat()[key], DEFAULT_SPEC[key]), (key, DEFAULT.flat()[key], DEFAULT_SPEC[key])
+def test_default_preset_matches_spec(key, preset):
+    assert _same(preset.flat()[key], DEFAULT_SPEC[key]), (key, preset.flat()[key], DEFAULT_SPEC[key])
+
+
+def test_default_is_uncalibrated_plus_exactly_the_fitted_values():
+    """The calibrated default differs from the uncalibrated preset only in the fitted values
+    (status "fitted") and the relaxation time set with the fit; the uncalibrated preset keeps
+    the literature values the fit started from (Table 3.1 detwinning, Table 4.2 c, data-sheet E)."""
+    from sma_grip_env.params.presets import DEFAULT_FITTED
+
+    d, u = DEFAULT.flat(), UNCALIBRATED.flat()
+    changed = {k for k in d if not _same(d[k], u[k])}
+    assert changed == set(DEFAULT_FITTED) | {"finger.relax_time_s"}
+    assert all(DEFAULT.sources[k].status == "fitted" for k in DEFAULT_FITTED)
+    assert u["thermal.c_J_kgK"] == 836.8 and u["finger.E_Pa"] == 78.7e6 and u["finger.relax_stiffness_ratio"] == 0.0
+    assert u["force.tau_Ms_cr_Pa"] == 72.4e6 and u["force.gamma_L"] == 0.05
 
 
 def test_default_preset_physics_switches():
@@ -91,6 +107,7 @@ def test_default_preset_physics_switches():
     assert th.convection == "churchill_chu"
     assert DEFAULT.sources["finger.L1_m"].status == "assumed"  # links not printed for chapter 5
     assert PRESETS["thesis"] is THESIS and PRESETS["default"] is DEFAULT
+    assert PRESETS["uncalibrated"] is UNCALIBRATED
 
 
 def test_derived_quantities_from_spec_formulas():

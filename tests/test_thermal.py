@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from sma_grip_env.params import DEFAULT, THESIS
+from sma_grip_env.params import DEFAULT, THESIS, UNCALIBRATED
 from sma_grip_env.physics import kinetics, thermal
 
 # ---- Table 4.2 / SPEC §3.1, written out ----------------------------------------------------
@@ -171,8 +171,9 @@ def test_enthalpy_solver_xi_consistent_with_kinetics():
     """The implicit phase solve returns xi = clip(xi_prev, xi_h(T_new), xi_c(T_new)) (SPEC §3.2)
     and T_new solves the trapezoidal enthalpy equation of step_enthalpy, for a batch of
     admissible states (xi_h(T) <= xi <= xi_c(T)) entering the heating band, on the heating
-    curve, inside the loop, entering the cooling band, on the cooling curve."""
-    th, kin = DEFAULT.params.thermal, DEFAULT.params.kinetics
+    curve, inside the loop, entering the cooling band, on the cooling curve. (Uncalibrated
+    preset: the states are chosen for its heat capacity c = 836.8 J/kgK.)"""
+    th, kin = UNCALIBRATED.params.thermal, UNCALIBRATED.params.kinetics
     T0 = np.array([360.9, 366.0, 368.0, 345.2, 340.0, 350.0, 300.0])
     xi0 = np.array([0.0, float(kinetics.xi_heating(366.0, kin)), 0.9, 1.0,
                     float(kinetics.xi_cooling(340.0, kin)), 0.5, 0.0])

@@ -1,4 +1,4 @@
-"""Validation against the thesis: the calibrated ``chapter5`` preset against the chapter 5
+"""Validation against the thesis: the calibrated ``default`` preset against the chapter 5
 integration test, the ``thesis`` preset against chapter 4, the finger against chapters 2
 and 5.1.1 (docs/validation.md has every number with its error).
 
@@ -16,8 +16,8 @@ import numpy as np
 import pytest
 
 from sma_grip_env import calibration as cal
-from sma_grip_env.params import CHAPTER5
-from sma_grip_env.params.presets import CHAPTER5_FITTED
+from sma_grip_env.params import DEFAULT
+from sma_grip_env.params.presets import DEFAULT_FITTED
 from sma_grip_env.physics import finger as fg
 
 # thesis Table 5.3 and section 5.3 (1.7 A for 3 s from delta0 = 90 mm)
@@ -33,7 +33,7 @@ THETA_DEG = 248.52       # Table 5.3
 
 @pytest.fixture(scope="module")
 def experiment():
-    return cal.measure_experiment(CHAPTER5, "fast", 0.02)
+    return cal.measure_experiment(DEFAULT, "fast", 0.02)
 
 
 def test_point_A_initial_martensite_stretch(experiment):
@@ -82,7 +82,7 @@ def test_tip_pose_table_5_3_known_gap(experiment):
     Delta = sum r_i theta_i. The thesis's own pair (Delta_B = 44.49 mm, Theta_B = 248.52 deg)
     needs a mean arm of 10.26 mm, the model's r_i = H_r - t_i/2 are 8.97 mm, so matching the
     stroke curls the model finger to Theta ~ Delta_B / r = 284 deg. Pinned."""
-    r_mean = float(np.mean(CHAPTER5.params.finger.r_m))
+    r_mean = float(np.mean(DEFAULT.params.finger.r_m))
     thesis_arm = (90.0 - 45.51) * 1e-3 / math.radians(THETA_DEG)
     assert thesis_arm > 1.1 * r_mean
     exc_B = 90.0 - experiment["delta_A_mm"]
@@ -92,13 +92,13 @@ def test_tip_pose_table_5_3_known_gap(experiment):
 
 def test_fitted_values_in_their_ranges_and_marked_fitted():
     """Every fitted value is inside the documented plausible range and has status 'fitted'."""
-    flat = CHAPTER5.flat()
+    flat = DEFAULT.flat()
     ranges = {p.key: p for p in cal.FIT_PARAMETERS}
-    assert set(CHAPTER5_FITTED) == set(ranges)
-    for key, value in CHAPTER5_FITTED.items():
+    assert set(DEFAULT_FITTED) == set(ranges)
+    for key, value in DEFAULT_FITTED.items():
         p = ranges[key]
         assert p.low <= value <= p.high and flat[key] == value, key
-        src = CHAPTER5.sources[key]
+        src = DEFAULT.sources[key]
         assert src.status == "fitted" and src.note, key
 
 
@@ -108,7 +108,7 @@ def test_finger_loop_section_5_1_1_and_2_4_2():
     the return branch far below the pull branch (Fig. 5.1a, "a significant drop in force")
     and, section 2.4.2, the tendon force reaching zero before the stage has returned
     (residual bending), which then relaxes slowly."""
-    r = cal.finger_force_displacement(CHAPTER5, pull_mm=43.79)
+    r = cal.finger_force_displacement(DEFAULT, pull_mm=43.79)
     pull, ret = r["phase"] == 0, r["phase"] == 2
     assert r["force_N"][pull][-1] == pytest.approx(12.71, rel=0.05)
     x = 30.0  # mm of tendon excursion, on both branches

@@ -14,13 +14,19 @@ the current at release):
 1. full current ``I_max`` from the grip command for ``t_on`` (a continuous switching
    time: whole steps and one step with the Joule heat of the remaining fraction);
 2. then ``level * I_max`` for ``t_level`` (stage 2 only; 0 in stage 1);
-3. then, while gripping, hold at ``T_hold``: each step the current whose exact thermal
-   step (the simulator's own sub-steps: enthalpy balance with latent heat, R(xi),
-   Churchill–Chu convection) ends at ``T_hold`` (bisection on i²); ``T_hold`` None = no
-   hold current. The options lie around ``T_hold*``, the lowest temperature that keeps
-   the finger closed: the cooling curve Mf -> Ms at the austenite fraction whose static
-   equilibrium is the hold threshold (:func:`hold_temperature_K`);
-4. no current from the release command on.
+3. then, until the finger is closed, regulation at ``T_close`` (None = no current): each
+   step the current whose exact thermal step (the simulator's own sub-steps: enthalpy
+   balance with latent heat, R(xi), Churchill–Chu convection) ends at ``T_close``
+   (bisection on i², capped at ``I_max``). With ``t_on = 0`` this is a thermostat at
+   ``T_close`` — what closes the calibrated finger fastest without overheating: its
+   hysteretic flexures close by creep, and full current alone overheats the wire before
+   the finger is closed;
+4. then, while holding, the same regulation at ``T_hold`` (None = no hold current). The
+   options lie around ``T_hold*``, the lowest temperature that keeps the finger closed by
+   the static equilibrium: the cooling curve Mf -> Ms at the austenite fraction whose
+   equilibrium is the hold threshold (:func:`hold_temperature_K`; conservative for the
+   hysteretic flexures, whose return branch lies below the equilibrium);
+5. no current from the release command on.
 
 Every candidate is simulated with :func:`sma_grip_env.system.step_with_energy` and the
 task's own bookkeeping (:func:`sma_grip_env.envs.task.advance`) at the env's ``dt`` from
@@ -32,16 +38,19 @@ horizon. Candidates that violate a constraint, can no longer close (heating over
 progress for 0.3 s) or are already slower than the best finished candidate are dropped
 (branch and bound).
 
-Search (:func:`plan_cycle`): stage 1 — a grid of 24 ``t_on`` on [0.4 t_full,
-t_full + 0.25 s] (t_full: full current until closed), without hold current, and with the
-``T_hold`` options (T_hold* - 1, - 0.3, + 0, + 0.5 K) when the wire gets that cold while
-gripping or a candidate drops the finger in the hold; then three rounds of an 11-point
-grid around the best, each 5x finer. Stage 2, only when the hold constraint limits the
-cycle (the hold current is used, or the finger comes within 25 % of (closed - hold) of the
-hold threshold): ``scipy.optimize.differential_evolution`` (vectorized, population 32,
-30 generations, seeded with the stage-1 optimum) over (t_on, level, t_level, T_hold
-option). The result is the cycle-time lower bound that the controller reports
-(``plans``, ``last_plan``; ``cycle_time_bound_s_mean`` in the evaluation).
+Search (:func:`plan_cycle`): a probe (regulation at ``T_max - 1 K`` from the start: the
+fastest closing) gives ``t_full``, the time to closed. Stage 1 — (a) a grid of 24 ``t_on``
+on [0.4 t_full, t_full + 0.25 s] without regulation while closing and (b) 9 ``T_close``
+on [As, T_max - 1 K] with ``t_on = 0``, without hold current, and with the ``T_hold``
+options (T_hold* - 1, - 0.3, + 0, + 0.5 K) when the wire gets that cold while gripping or
+a candidate drops the finger in the hold; then three rounds of an 11-point grid around the
+best of the winning family's parameter (``t_on`` or ``T_close``), each 5x finer. Stage 2,
+only when the hold constraint limits the cycle (the hold current is used, or the finger
+comes within 25 % of (closed - hold) of the hold threshold):
+``scipy.optimize.differential_evolution`` (vectorized, population 32, 30 generations,
+seeded with the stage-1 optimum) over (t_on, level, t_level, T_close, T_hold option). The
+result is the cycle-time lower bound that the controller reports (``plans``,
+``last_plan``; ``cycle_time_bound_s_mean`` in the evaluation).
 
 Receding horizon: every cycle is planned from the state at its own grip command (later
 cycles start warm), so multi-cycle episodes and randomized parameters (read per episode
@@ -73,6 +82,7 @@ from .base import OBS_T_C, OBS_XI, OPENING, Controller
 
 STUCK_S = 0.3            # closing: drop a candidate whose finger has not advanced ...
 STUCK_M = 1e-7           # ... by more than this (m) for STUCK_S after the heating pulse
+STUCK_HEATING_K = 1e-3   # (a wire still warming by more than this per step is not stuck)
 HORIZON_S = 60.0         # longest cycle considered
 N_TON = 24               # coarse t_on grid on [0.4 t_full, t_full + 0.25 s] (t_full: full current to closed)
 T_ON_RANGE = (0.4, 0.25)
@@ -80,6 +90,8 @@ HOLD_MARGINS_K = (-1.0, -0.3, 0.0, 0.5)   # T_hold options around T_hold* (plus 
 N_ZOOM = 3               # refinement rounds ...
 N_FINE = 11              # ... of this many t_on points, each 5x finer
 HOLD_ACTIVE_FRACTION = 0.25   # stage 2 when the hold margin is below this part of (closed - hold)
+N_THERMOSTAT = 9         # thermostat-like T_hold options on [As, T_max - 1 K] (hysteretic flexures)
+T_LEVEL_SPAN = 3.0       # stage 2: t_level up to this many t_full (+ t_hold)
 DE_POP = 32              # differential evolution: population ...
 DE_GENERATIONS = 30      # ... and generations
 
@@ -153,14 +165,15 @@ def _overlap(a0, a1, b0, b1):
 
 
 def rollout(task: tk.Task, state0: S.State, t_on_s, T_hold_K, level=0.0, t_level_s=0.0, *,
-            bound_s: float = math.inf, horizon_s: float = HORIZON_S, record: bool = False,
+            T_close_K=np.nan, bound_s: float = math.inf, horizon_s: float = HORIZON_S, record: bool = False,
             prune: bool = True) -> Rollout:
     """Simulate one cycle from ``state0`` (batch of one, at a grip command) for every
     candidate schedule: ``I_max`` for ``t_on_s``, then ``level * I_max`` for ``t_level_s``,
-    then the hold regulation at ``T_hold_K`` (nan = none), no current after release
-    (see the module docstring). Arguments broadcast to one value per candidate."""
-    t_on, T_hold, lev, t_lev = (np.array(v, dtype=float) for v in np.broadcast_arrays(
-        np.atleast_1d(np.asarray(t_on_s, dtype=float)), T_hold_K, level, t_level_s))
+    then the regulation at ``T_close_K`` until closed (nan = the hold's) and at ``T_hold_K``
+    while holding (nan = no current), no current after release (see the module docstring).
+    Arguments broadcast to one value per candidate."""
+    t_on, T_hold, lev, t_lev, T_close = (np.array(v, dtype=float) for v in np.broadcast_arrays(
+        np.atleast_1d(np.asarray(t_on_s, dtype=float)), T_hold_K, level, t_level_s, T_close_K))
     B = t_on.size
     cfg = task.config
     dt, I_max = float(cfg.dt_s), float(cfg.I_max_A)
@@ -197,7 +210,9 @@ def rollout(task: tk.Task, state0: S.State, t_on_s, T_hold_K, level=0.0, t_level
         o_lev = _overlap(t0, t1, t_on[ids], t_end[ids])
         heat = I_max * np.sqrt((o_full + lev[ids] ** 2 * o_lev) / dt)
         after = t0 >= t_end[ids] - 1e-9
-        hc = _hold_currents(model.thermal, model.kinetics, st.T_K, st.xi, np.where(after, T_hold[ids], np.nan),
+        Tc = T_close[ids]
+        target = np.where((book.phase == tk.CLOSING) & np.isfinite(Tc), Tc, T_hold[ids])
+        hc = _hold_currents(model.thermal, model.kinetics, st.T_K, st.xi, np.where(after, target, np.nan),
                             I_max, h_sub, n_sub, model.linear_thermal, hold_cur[:ids.size])
         grip = tk.grip_command(book.phase)
         cur = np.where(grip, np.where(after, hc, heat), 0.0)
@@ -220,8 +235,8 @@ def rollout(task: tk.Task, state0: S.State, t_on_s, T_hold_K, level=0.0, t_level
         fell = in_hold & (ex < task.hold_m)
         hold_failed[ids[fell]] = True
         dead |= fell
-        gained = ex > ex_best + STUCK_M
-        ex_best = np.where(gained, ex, ex_best)
+        gained = (ex > ex_best + STUCK_M) | (new.T_K > st.T_K + STUCK_HEATING_K)   # still heating up: not stuck
+        ex_best = np.where(gained, np.maximum(ex, ex_best), ex_best)
         k_best = np.where(gained, k, k_best)
         dead |= (book.phase == tk.CLOSING) & after & ((k - k_best) * dt > STUCK_S)
         ok_done = done & ~dead
@@ -259,6 +274,7 @@ class Plan(NamedTuple):
     t_on_s: float                  # full current from the grip command
     level: float                   # then this fraction of I_max ...
     t_level_s: float               # ... for this long
+    T_close_C: float | None        # then regulate at this temperature until closed (None: no current)
     T_hold_C: float | None         # then hold at this temperature (None: no hold current)
     cycle_time_s: float            # the cycle-time lower bound (within the schedule family)
     close_latency_s: float
@@ -270,7 +286,7 @@ class Plan(NamedTuple):
     evaluations: int
 
 
-INFEASIBLE = Plan(math.nan, 0.0, 0.0, None, math.inf, math.nan, math.nan, math.nan, math.nan, np.zeros(0), False, 0)
+INFEASIBLE = Plan(math.nan, 0.0, 0.0, None, None, math.inf, math.nan, math.nan, math.nan, math.nan, np.zeros(0), False, 0)
 
 
 def hold_temperature_K(task: tk.Task) -> float:
@@ -299,80 +315,100 @@ def plan_cycle(task: tk.Task, state0: S.State, *, horizon_s: float = HORIZON_S, 
 
     cfg = task.config
     dt = float(cfg.dt_s)
-    # full current until closed: sets the t_on range (and shows whether closing is possible)
-    probe = rollout(task, state0, [horizon_s], [np.nan], horizon_s=horizon_s)
+    kin = task.preset.params.kinetics
+    lo_T, hi_T = float(np.min(task.model.thermal.T_amb)) + 1.0, task.T_max_K - 1.0
+    # the fastest closing: full current, regulated 1 K under T_max (sets the t_on range, and
+    # shows whether closing is possible at all)
+    probe = rollout(task, state0, [0.0], [hi_T], T_close_K=[hi_T], horizon_s=horizon_s)
     evals = 1
     t_full = probe.first_close_s[0]
     if not np.isfinite(t_full):   # cannot close without overheating (or within the horizon)
         return INFEASIBLE._replace(evaluations=evals)
     T_star = hold_temperature_K(task)
-    lo_T, hi_T = float(np.min(task.model.thermal.T_amb)) + 1.0, task.T_max_K - 1.0
+    thermostat = np.linspace(min(kin.As_K, hi_T), hi_T, N_THERMOSTAT)
     Th_opts = np.concatenate([[np.nan], np.clip(T_star + np.array(HOLD_MARGINS_K), lo_T, hi_T)])
 
-    # stage 1: t_on grid without hold; with the T_hold options too if the wire gets that
-    # cold while gripping (else they are the same schedules); then zoom on t_on
+    # stage 1: (a) t_on grid, no regulation while closing; (b) regulated closing at a T_close
+    # grid (full current until there); without hold current, and with the T_hold options too
+    # if the wire gets that cold while gripping or a candidate drops the finger in the hold
+    # (else they are the same schedules); then zoom on the winning family's parameter
     t_lo, t_hi = T_ON_RANGE[0] * t_full, t_full + T_ON_RANGE[1]
     t_grid = np.linspace(t_lo, t_hi, N_TON)
-    tt, TT = t_grid, np.full(N_TON, np.nan)
-    r = rollout(task, state0, tt, TT, horizon_s=horizon_s, prune=False)
+
+    def grid(hold_opts):
+        ta, Ta = (a.ravel() for a in np.meshgrid(t_grid, hold_opts, indexing="ij"))
+        cb, Tb = (a.ravel() for a in np.meshgrid(thermostat, hold_opts, indexing="ij"))
+        return (np.concatenate([ta, np.zeros(cb.size)]), np.concatenate([Ta, Tb]),
+                np.concatenate([np.full(ta.size, np.nan), cb]))
+
+    tt, TT, CC = grid(np.array([np.nan]))
+    r = rollout(task, state0, tt, TT, T_close_K=CC, horizon_s=horizon_s, prune=False)
     evals += tt.size
     if np.any(r.hold_failed | (r.feasible & (r.min_T_after_K <= np.nanmax(Th_opts)))):
-        tt, TT = (a.ravel() for a in np.meshgrid(t_grid, Th_opts, indexing="ij"))
-        r = rollout(task, state0, tt, TT, horizon_s=horizon_s)
+        tt, TT, CC = grid(Th_opts)
+        r = rollout(task, state0, tt, TT, T_close_K=CC, horizon_s=horizon_s)
         evals += tt.size
     if not np.any(r.feasible):
         return INFEASIBLE._replace(evaluations=evals)
     i = int(np.lexsort((r.score_s, r.cycle_time_s))[0])
-    x_best = (tt[i], TT[i], 0.0, 0.0)
+    x_best = (tt[i], TT[i], 0.0, 0.0, CC[i])
     k_best, eng, marg = _key_of(r, i), r.hold_engaged[i], r.hold_margin_m[i]
-    step = t_grid[1] - t_grid[0]
+    regulated = bool(np.isfinite(CC[i]))
+    step = (thermostat[1] - thermostat[0]) if regulated else (t_grid[1] - t_grid[0])
     for _ in range(N_ZOOM):
-        t_new = np.clip(x_best[0] + np.linspace(-step, step, N_FINE), dt / 100, None)
+        x_new = x_best[4 if regulated else 0] + np.linspace(-step, step, N_FINE)
+        x_new = np.clip(x_new, lo_T, hi_T) if regulated else np.clip(x_new, dt / 100, None)
         opts = Th_opts if eng else np.array([x_best[1]])
-        tt, TT = (a.ravel() for a in np.meshgrid(t_new, opts, indexing="ij"))
-        r = rollout(task, state0, tt, TT, bound_s=k_best[0], horizon_s=horizon_s)
+        xx, TT = (a.ravel() for a in np.meshgrid(x_new, opts, indexing="ij"))
+        tt, CC = (np.zeros(xx.size), xx) if regulated else (xx, np.full(xx.size, np.nan))
+        r = rollout(task, state0, tt, TT, T_close_K=CC, bound_s=k_best[0], horizon_s=horizon_s)
         evals += tt.size
         if np.any(r.feasible):
             i = int(np.lexsort((r.score_s, r.cycle_time_s))[0])
             if _key_of(r, i) < k_best:
-                x_best, k_best = (tt[i], TT[i], 0.0, 0.0), _key_of(r, i)
+                x_best, k_best = (tt[i], TT[i], 0.0, 0.0, CC[i]), _key_of(r, i)
                 eng, marg = r.hold_engaged[i], r.hold_margin_m[i]
         step *= 2.0 / (N_FINE - 1)
 
     # stage 2, when the hold constraint is what limits the cycle (the finger comes close to
-    # the hold threshold, or the hold current is used): two-level schedules by differential
-    # evolution over (t_on, level, t_level, T_hold option), seeded with the stage-1 optimum
+    # the hold threshold, or the hold current is used):
+    # differential evolution over (t_on, level, t_level, T_close, T_hold option), seeded
+    # with the stage-1 optimum; T_close below As means "no regulation while closing"
     if eng or marg < HOLD_ACTIVE_FRACTION * (task.closed_m - task.hold_m):
         n_opt = len(Th_opts)
-        bounds = [(t_lo, t_hi), (0.0, 1.0), (0.0, t_full + cfg.t_hold_s), (0.0, n_opt - 1e-9)]
+        Tc_lo = thermostat[0] - 10.0
+        bounds = [(0.0, t_hi), (0.0, 1.0), (0.0, T_LEVEL_SPAN * t_full + cfg.t_hold_s), (Tc_lo, hi_T),
+                  (0.0, n_opt - 1e-9)]
         Th_index = lambda v: np.clip(np.floor(v).astype(int), 0, n_opt - 1)  # noqa: E731
+        Tc_of = lambda v: np.where(v < thermostat[0], np.nan, v)  # noqa: E731
         cache: dict[tuple, tuple[float, float]] = {}
 
         def objective(X):
-            X = X.T if X.ndim > 1 else X.reshape(1, 4)     # scipy passes (4, S)
-            rr = rollout(task, state0, X[:, 0], Th_opts[Th_index(X[:, 3])], X[:, 1], X[:, 2],
+            X = X.T if X.ndim > 1 else X.reshape(1, 5)     # scipy passes (5, S)
+            rr = rollout(task, state0, X[:, 0], Th_opts[Th_index(X[:, 4])], X[:, 1], X[:, 2], T_close_K=Tc_of(X[:, 3]),
                          horizon_s=min(horizon_s, k_best[0] + 2.0), prune=False)
             for j in range(X.shape[0]):
                 cache[tuple(X[j])] = _key_of(rr, j)
             return np.where(rr.feasible, rr.score_s, 1e3)
 
         rng = np.random.default_rng(seed)
-        pop = rng.uniform([b[0] for b in bounds], [b[1] for b in bounds], size=(DE_POP, 4))
+        pop = rng.uniform([b[0] for b in bounds], [b[1] for b in bounds], size=(DE_POP, 5))
         i_opt = 0 if np.isnan(x_best[1]) else int(np.nanargmin(np.abs(Th_opts - x_best[1])))
-        pop[0] = [x_best[0], 0.0, 0.0, i_opt + 0.5]
+        pop[0] = [min(x_best[0], t_hi), 0.0, 0.0, x_best[4] if regulated else Tc_lo, i_opt + 0.5]
         res = differential_evolution(objective, bounds, init=pop, maxiter=DE_GENERATIONS, seed=seed, polish=False,
                                      vectorized=True, updating="deferred", tol=0.0)
         evals += int(res.nfev)
         X = np.asarray(res.x, dtype=float)
         key = cache.get(tuple(X))
         if key is not None and key < k_best:
-            x_best, k_best = (X[0], Th_opts[Th_index(X[3:4])[0]], X[1], X[2]), key
+            x_best, k_best = (X[0], Th_opts[Th_index(X[4:5])[0]], X[1], X[2], float(Tc_of(X[3]))), key
 
-    t_on, T_h, lev, t_lev = x_best
-    final = rollout(task, state0, [t_on], [T_h], lev, t_lev, horizon_s=horizon_s, record=True)
+    t_on, T_h, lev, t_lev, T_c = x_best
+    final = rollout(task, state0, [t_on], [T_h], lev, t_lev, T_close_K=[T_c], horizon_s=horizon_s, record=True)
     evals += 1
     used_hold = bool(final.hold_engaged[0])
     return Plan(t_on_s=float(t_on), level=float(lev), t_level_s=float(t_lev),
+                T_close_C=float(T_c - KELVIN_OFFSET) if np.isfinite(T_c) else None,
                 T_hold_C=float(T_h - KELVIN_OFFSET) if used_hold else None,
                 cycle_time_s=float(final.cycle_time_s[0]), close_latency_s=float(final.close_latency_s[0]),
                 open_latency_s=float(final.open_latency_s[0]), peak_temperature_C=float(final.peak_temperature_C[0]),

@@ -19,17 +19,18 @@ from .optimal import OptimalController
 from .thermostat import ThermostatController
 
 # --- tuned settings ------------------------------------------------------------------------------
-# Found with `sma-grip evaluate --tune --episodes 20 --seed 0` (preset default, scene full,
-# dt 20 ms, I_max 2.5 A, 3 cycles, t_hold 1 s, no randomization; grids in tuning.py and
-# docs/controllers.md). Re-run the search after the default preset is calibrated.
-# on/off: 343 settings; the fastest without overheating; at I_max every on-time that closes
+# Found with `sma-grip evaluate --tune --episodes 20 --seed 0` (preset default = calibrated,
+# scene full, dt 20 ms, I_max 2.5 A, 3 cycles, t_hold 1 s, no randomization; grids in
+# tuning.py and docs/controllers.md; 2.6 min on 2 cores).
+# on/off: 455 settings; the fastest without overheating; at I_max every on-time that closes
 # the cold first cycle overheats the warm later cycles, so the winner is a lower current.
-ONOFF_TUNED = {"current_A": 1.75, "on_time_s": 3.65}
-# PWM: 183 settings; no current while holding (the hysteresis holds the finger).
-PWM_TUNED = {"frequency_Hz": 2.0, "duty_close": 0.675, "duty_hold": 0.0}
-# thermostat: 530 settings; closing set point Af - 4 K (94 C on default) with a 4 K band;
-# the hold set point Ms - 8 K is never reached during the 1 s hold (= no hold current).
-THERMOSTAT_TUNED = {"close_offset_K": -4.0, "hold_offset_K": -8.0, "band_K": 4.0}
+ONOFF_TUNED = {"current_A": 1.25, "on_time_s": 4.97}
+# PWM: 267 settings; no current while holding (the hysteretic flexures hold the finger).
+PWM_TUNED = {"frequency_Hz": 5.0, "duty_close": 0.5, "duty_hold": 0.0}
+# thermostat: 722 settings; closing set point Af - 3 K (95 C) with a 0.5 K band: the
+# calibrated finger closes by creep at a wire just short of fully austenitic; the hold set
+# point Ms - 8 K is never reached during the 1 s hold (= no hold current).
+THERMOSTAT_TUNED = {"close_offset_K": -3.0, "hold_offset_K": -8.0, "band_K": 0.5}
 
 
 @dataclass(frozen=True)

@@ -25,7 +25,7 @@ from .. import evaluation as ev
 from .openloop import OnOffController, PWMController
 from .thermostat import ThermostatController
 
-TUNING_MAX_EPISODE_S = 60.0   # a setting that needs longer for its cycles is not the fastest
+TUNING_MAX_EPISODE_S = 90.0   # a setting that needs longer for its three cycles is not the fastest
 
 
 def _grid(**axes) -> list[dict[str, float]]:
@@ -40,7 +40,7 @@ def _r(x: np.ndarray) -> list[float]:
 # coarse grids, and the refinement around the best coarse point
 def _onoff_coarse(task) -> list[dict[str, float]]:
     I_max = task.config.I_max_A
-    return _grid(current_A=_r(np.linspace(0.6, 1.0, 5) * I_max), on_time_s=_r(np.arange(0.5, 6.0 + 1e-9, 0.1)))
+    return _grid(current_A=_r(np.linspace(0.4, 1.0, 7) * I_max), on_time_s=_r(np.arange(0.5, 6.0 + 1e-9, 0.1)))
 
 
 def _onoff_fine(best, task) -> list[dict[str, float]]:
@@ -50,7 +50,7 @@ def _onoff_fine(best, task) -> list[dict[str, float]]:
 
 
 def _pwm_coarse(task) -> list[dict[str, float]]:
-    return _grid(frequency_Hz=[2.0, 5.0, 10.0, 25.0], duty_close=_r(np.arange(0.5, 1.0 + 1e-9, 0.1)),
+    return _grid(frequency_Hz=[2.0, 5.0, 10.0, 25.0], duty_close=_r(np.arange(0.2, 1.0 + 1e-9, 0.1)),
                  duty_hold=_r(np.arange(0.0, 0.6 + 1e-9, 0.1)))
 
 
@@ -61,7 +61,7 @@ def _pwm_fine(best, task) -> list[dict[str, float]]:
 
 
 def _thermostat_coarse(task) -> list[dict[str, float]]:
-    return _grid(close_offset_K=_r(np.arange(-6.0, 8.0 + 1e-9, 1.0)), hold_offset_K=_r(np.arange(-8.0, 6.0 + 1e-9, 2.0)),
+    return _grid(close_offset_K=_r(np.arange(-12.0, 8.0 + 1e-9, 1.0)), hold_offset_K=_r(np.arange(-8.0, 6.0 + 1e-9, 2.0)),
                  band_K=[0.5, 1.0, 2.0, 4.0])
 
 

@@ -74,12 +74,13 @@ class TaskConfig:
     closed_fraction: float = 0.9
     hold_fraction: float = 0.8
     open_fraction: float = 0.5
+    stroke_reference_s: float = 5.0      # the stroke is what the austenitic wire pulls in this time
     max_episode_s: float = 120.0
     reward: RewardWeights = field(default_factory=RewardWeights)
     randomization: Randomization = field(default_factory=Randomization)
 
     def __post_init__(self) -> None:
-        for name in ("dt_s", "I_max_A", "t_hold_s", "max_episode_s"):
+        for name in ("dt_s", "I_max_A", "t_hold_s", "max_episode_s", "stroke_reference_s"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise ParameterError(f"{name}: must be finite and > 0, got {v!r}")
@@ -123,7 +124,7 @@ class Task(NamedTuple):
     preset: Preset
     model: S.Model
     excursion_open_m: float     # equilibrium excursion with the wire cold (xi = 0)
-    excursion_full_m: float     # equilibrium excursion with the wire austenitic (xi = 1)
+    excursion_full_m: float     # excursion after holding the wire austenitic (xi = 1) for stroke_reference_s
     closed_m: float
     hold_m: float
     open_m: float
@@ -136,13 +137,20 @@ class Task(NamedTuple):
 def compile_task(config: TaskConfig, preset: Preset | None = None, limits_from: "Task | None" = None) -> Task:
     """Build the physics model and the reachable thresholds for a config (and preset).
 
+    The stroke runs from the cold equilibrium (xi = 0, where every episode starts) to the
+    excursion the finger reaches when the wire is held austenitic (xi = 1) for
+    ``stroke_reference_s`` from there. With elastic flexures that is the xi = 1 equilibrium
+    (to < 1e-6 of the stroke after 5 s); the calibrated hysteretic flexures creep toward it
+    only logarithmically (76 % after 5 s, 80 % after 30 s on ``default``), so a threshold on
+    the equilibrium would be out of reach.
+
     ``limits_from``: keep that task's T_max and T_damage (a randomized wire is held to the
     nominal constraint, so the cost means the same in every episode).
     """
     pre = preset or load_preset(config.preset)
     model = S.build_model(pre.params, config.scene)
     ex0 = float(S.fg.tendon_excursion(S.equilibrium_theta(0.0, model), model.finger))
-    ex1 = float(S.fg.tendon_excursion(S.equilibrium_theta(1.0, model), model.finger))
+    ex1 = float(S.fg.tendon_excursion(S.theta_after_holding(1.0, config.stroke_reference_s, model), model.finger))
     if not ex1 > ex0 + 1e-3:
         raise ParameterError(f"preset {pre.name!r}: the austenitic wire does not close the finger "
                              f"(excursion {ex0 * 1e3:.2f} -> {ex1 * 1e3:.2f} mm)")

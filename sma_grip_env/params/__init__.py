@@ -2,11 +2,11 @@
 
 from .base import ParameterError, Source
 from .finger import FingerParams
-from .presets import CHAPTER5, DEFAULT, PRESETS, THESIS, ModelParams, Preset, load_preset, override
+from .presets import DEFAULT, PRESETS, THESIS, UNCALIBRATED, ModelParams, Preset, load_preset, override
 from .sma import KELVIN_OFFSET, CoilParams, ForceParams, KineticsParams, ThermalParams
 
 __all__ = [
     "ParameterError", "Source", "FingerParams", "CoilParams", "ThermalParams", "KineticsParams",
-    "ForceParams", "ModelParams", "Preset", "PRESETS", "THESIS", "DEFAULT", "CHAPTER5", "load_preset", "override",
+    "ForceParams", "ModelParams", "Preset", "PRESETS", "THESIS", "DEFAULT", "UNCALIBRATED", "load_preset", "override",
     "KELVIN_OFFSET",
 ]

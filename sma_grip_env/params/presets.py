@@ -3,12 +3,11 @@
 * ``thesis``  — the chapter 4 simulation pinned exactly (15 N finger of Table 2.1/2.2,
   coil 2, Table 4.2 thermal values, eq. 4.45 kinetics, the linear force law of eq. 4.47).
 * ``default`` — the realistic chapter 5 finger (Table 5.1/5.2) with thermal hysteresis,
-  the two-state coil force, latent heat, phase-dependent resistance and natural convection,
-  elastic flexures; not fitted to the chapter 5 experiment.
-* ``chapter5`` — ``default`` plus hysteretic (Eyring standard-linear-solid) flexures and
-  the values fitted to the chapter 5 integration test (:data:`CHAPTER5_FITTED`,
-  docs/validation.md). It is meant to become the environment's default once the task
-  thresholds and the controllers are adapted to it (see the issue tracker).
+  the two-state coil force, latent heat, phase-dependent resistance, natural convection and
+  hysteretic (Eyring standard-linear-solid) flexures, calibrated to the chapter 5
+  integration test (:data:`DEFAULT_FITTED`, docs/validation.md). ``SMAGrip-v0`` uses it.
+* ``uncalibrated`` — the same model with the literature / data-sheet values before the
+  fit and elastic flexures: the starting point of ``agents/calibrate.py``.
 
 YAML overrides (``configs/*.yaml``)::
 
@@ -156,7 +155,7 @@ THESIS = Preset(
 )
 
 _ASSUMED_LINKS = T("not printed for the chapter 5 finger: Table 2.2 (15 N print) assumed (SPEC §4)", "assumed")
-DEFAULT_SOURCES: dict[str, Source] = {
+UNCALIBRATED_SOURCES: dict[str, Source] = {
     **THESIS_SOURCES,
     "finger.L0_m": _ASSUMED_LINKS, "finger.L1_m": _ASSUMED_LINKS,
     "finger.L2_m": _ASSUMED_LINKS, "finger.L3_m": _ASSUMED_LINKS,
@@ -167,10 +166,10 @@ DEFAULT_SOURCES: dict[str, Source] = {
     "finger.Hr_m": T("recovered by reproducing Table 5.1 (SPEC §2)", "derived"),
     "finger.alpha_rayleigh_per_s": T("Table 4.1 (measured on the 15 N finger, assumed to carry over)", "assumed"),
     "finger.beta_rayleigh_s": T("Table 4.1 (measured on the 15 N finger, assumed to carry over)", "assumed"),
-    "finger.relax_stiffness_ratio": T("elastic flexures (the calibrated flexures are preset chapter5)", "assumed"),
+    "finger.relax_stiffness_ratio": T("elastic flexures (the calibrated flexures are preset default)", "assumed"),
     "thermal.h_W_m2K": T("unused: Churchill-Chu correlation", "assumed"),
     "thermal.convection": T("Churchill & Chu (1975) horizontal cylinder (SPEC §3.1)", "literature"),
-    "thermal.convection_scale": T("no correction (the fitted one is preset chapter5)", "assumed"),
+    "thermal.convection_scale": T("no correction (the fitted one is preset default)", "assumed"),
     "thermal.emissivity": T("oxidised NiTi, a few W/m2K equivalent (SPEC §3.1)", "assumed"),
     "thermal.resistance": T("Dynalloy Flexinol data sheet: phase-dependent resistivity", "data sheet"),
     "thermal.R_ohm": T("unused: phase-dependent resistance", "thesis"),
@@ -190,8 +189,8 @@ DEFAULT_SOURCES: dict[str, Source] = {
     "force.tau_Mf_cr_Pa": T("Table 3.1", _TH),
 }
 
-DEFAULT = Preset(
-    name="default",
+UNCALIBRATED = Preset(
+    name="uncalibrated",
     params=ModelParams(
         finger=dataclasses.replace(
             THESIS.params.finger,
@@ -206,13 +205,13 @@ DEFAULT = Preset(
         kinetics=KineticsParams(As_K=_C(88.0), Af_K=_C(98.0), Ms_K=_C(72.0), Mf_K=_C(62.0)),
         force=ForceParams(model="two_state", delta0_m=90 * MM, k_N_m=256.54, delta_max_m=90 * MM),
     ),
-    sources=DEFAULT_SOURCES,
+    sources=UNCALIBRATED_SOURCES,
 )
 
 #: Values fitted to the chapter 5 integration test (thesis Table 5.3, section 5.3: 1.7 A for
 #: 3 s from delta0 = 90 mm) by ``agents/calibrate.py``; docs/validation.md has the
 #: comparison. Ranges are those of ``sma_grip_env.calibration.FIT_PARAMETERS``.
-CHAPTER5_FITTED: dict[str, float] = {
+DEFAULT_FITTED: dict[str, float] = {
     "thermal.c_J_kgK": 462.0,
     "thermal.convection_scale": 0.567,
     "finger.E_Pa": 49.4e6,
@@ -223,8 +222,8 @@ CHAPTER5_FITTED: dict[str, float] = {
     "force.gamma_L": 0.0575,
 }
 _FIT = "fitted to thesis Table 5.3 / section 5.3 (agents/calibrate.py, docs/validation.md)"
-CHAPTER5_SOURCES: dict[str, Source] = {**DEFAULT_SOURCES}
-CHAPTER5_SOURCES.update({
+DEFAULT_SOURCES: dict[str, Source] = {**UNCALIBRATED_SOURCES}
+DEFAULT_SOURCES.update({
     "thermal.c_J_kgK": T(_FIT, "fitted", "range 450-840 J/kgK: Dulong-Petit 6R/M = 468, calorimetry ~450-550, "
                          "Dynalloy/thesis 836.8 the upper end; 1.7 A for 3 s cannot transform the wire with 836.8"),
     "thermal.convection_scale": T(_FIT, "fitted", "range 0.5-1.5 x Churchill-Chu (coil shielding / drafts): "
@@ -252,13 +251,13 @@ def _nested(flat: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
     return out
 
 
-CHAPTER5 = Preset(
-    name="chapter5",
-    params=replace_checked(DEFAULT.params, _nested({**CHAPTER5_FITTED, "finger.relax_time_s": 1e6})),
-    sources=CHAPTER5_SOURCES,
+DEFAULT = Preset(
+    name="default",
+    params=replace_checked(UNCALIBRATED.params, _nested({**DEFAULT_FITTED, "finger.relax_time_s": 1e6})),
+    sources=DEFAULT_SOURCES,
 )
 
-PRESETS: dict[str, Preset] = {"thesis": THESIS, "default": DEFAULT, "chapter5": CHAPTER5}
+PRESETS: dict[str, Preset] = {"thesis": THESIS, "default": DEFAULT, "uncalibrated": UNCALIBRATED}
 
 
 def override(preset: Preset, overrides: Mapping[str, Any], name: str | None = None) -> Preset:
