@@ -352,43 +352,43 @@ def finger_dfdt(t, y, xi_a, xi_b, t_a, h, fm, fo, coriolis, relax):
 
 # ------------------------------------------------------------------ the step kernel
 @njit
+def step_env_1(Te, xe, y, i, dt, n_sub, p, th, kin, fm, fo, dynamic, method, coriolis, relax, linear):
+    """One env over one control step at current i: returns (T, xi, y, joule) with the finger
+    state y = (q, q', [theta_v]) (a new array) and joule = sum_k i^2 R(xi_k) h."""
+    h = dt / n_sub
+    J = 0.0
+    for k in range(n_sub):
+        if linear:
+            J += i * i * th.R_const[p] * h
+            T1 = thermal.closed_form_1(th, p, Te, i, h)
+            x1 = kn.update_xi_1(xe, T1, kin.As[p], kin.Af[p], kin.Ms[p], kin.Mf[p])
+        else:
+            T1, x1, dJ, _, _ = thermal.enthalpy_step_1(th, kin, p, Te, xe, i, h)
+            J += dJ
+        if dynamic:
+            y = step_by_method(method, finger_rhs, finger_jac, finger_dfdt, k * h, y, h,
+                               (xe, x1, k * h, h, fm, fo, coriolis, relax))
+        Te = T1
+        xe = x1
+    if not dynamic:
+        th0 = np.array([y[0], y[1] - y[0], y[2] - y[1]])
+        theta = fg.static_equilibrium_1(tendon_force_of_excursion_1, (xe, fo), th0, fm)
+        y = y.copy()
+        y[0] = theta[0]
+        y[1] = theta[0] + theta[1]
+        y[2] = y[1] + theta[2]
+        y[3:6] = 0.0
+    return Te, xe, y, J
+
+
+@njit
 def _step_kernel(T, xi, Y, current, dt, n_sub, th, kin, fm, fo, dynamic, method, coriolis, relax, linear, joule):
     """Advance every env of the batch by one control step (in place); joule[e] gets the
     electrical energy sum_k i^2 R(xi_k) h of the step."""
-    B = T.shape[0]
-    h = dt / n_sub
     per_env = th.T_amb.shape[0] > 1
-    for e in range(B):
-        p = e if per_env else 0
-        Te = T[e]
-        xe = xi[e]
-        i = current[e]
-        y = Y[e].copy()
-        J = 0.0
-        for k in range(n_sub):
-            if linear:
-                J += i * i * th.R_const[p] * h
-                T1 = thermal.closed_form_1(th, p, Te, i, h)
-                x1 = kn.update_xi_1(xe, T1, kin.As[p], kin.Af[p], kin.Ms[p], kin.Mf[p])
-            else:
-                T1, x1, dJ, _, _ = thermal.enthalpy_step_1(th, kin, p, Te, xe, i, h)
-                J += dJ
-            if dynamic:
-                y = step_by_method(method, finger_rhs, finger_jac, finger_dfdt, k * h, y, h,
-                                   (xe, x1, k * h, h, fm, fo, coriolis, relax))
-            Te = T1
-            xe = x1
-        if not dynamic:
-            th0 = np.array([y[0], y[1] - y[0], y[2] - y[1]])
-            theta = fg.static_equilibrium_1(tendon_force_of_excursion_1, (xe, fo), th0, fm)
-            y[0] = theta[0]
-            y[1] = theta[0] + theta[1]
-            y[2] = y[1] + theta[2]
-            y[3:6] = 0.0
-        T[e] = Te
-        xi[e] = xe
-        Y[e] = y
-        joule[e] = J
+    for e in range(T.shape[0]):
+        T[e], xi[e], Y[e], joule[e] = step_env_1(T[e], xi[e], Y[e].copy(), current[e], dt, n_sub, e if per_env else 0,
+                                                 th, kin, fm, fo, dynamic, method, coriolis, relax, linear)
 
 
 def n_substeps(dt_s: float, model: Model) -> int:

@@ -10,8 +10,9 @@ from gymnasium import spaces
 
 from .. import system as S
 from ..params import KELVIN_OFFSET
+from . import kernel as K
 from . import task as tk
-from .observation import OBS_HIGH, OBS_LOW, observe
+from .observation import OBS_HIGH, OBS_LOW
 
 
 class SMAGripEnv(gym.Env):
@@ -124,11 +125,13 @@ class SMAGripEnv(gym.Env):
         self.task = self._base_task
         self.action_space = spaces.Box(-1.0, 1.0, (1,), dtype=np.float32)
         self.observation_space = spaces.Box(OBS_LOW, OBS_HIGH, dtype=np.float32)
-        self.state: S.State | None = None
+        self.state: S.State | None = None   # views into the compiled step's buffers (updated in place)
         self.book: tk.Book | None = None
         self.sampled: dict[str, float] = {}
         self.last_current_A = 0.0
         self._renderer = None
+        self._buf: K.Buffers | None = None
+        self._packed: tuple[tk.Task, np.ndarray, np.ndarray] | None = None  # task, pack_shared, pack_env
 
     # ------------------------------------------------------------------ API
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
@@ -145,33 +148,51 @@ class SMAGripEnv(gym.Env):
             self.task, self.sampled = self._base_task, {}
         model = self.task.model
         T0 = None if T0_C is None else float(T0_C) + KELVIN_OFFSET
-        self.state = S.initial_state(model, (1,), T_K=T0)
-        self.book = tk.new_book(1, self.state.T_K)
+        if self._buf is None:
+            self._buf = K.new_buffers(1)
+        if self._packed is None or self._packed[0] is not self.task:
+            self._packed = (self.task, K.pack_shared(self.task), K.pack_env(model.thermal, model.kinetics))
+        buf = self._buf
+        K.put_envs(buf, [0], S.initial_state(model, (1,), T_K=T0))
+        self.state, self.book = K.views(buf)
         self.last_current_A = 0.0
-        obs = observe(self.state, self.book, self.task)[0]
+        K.env_observe(self._packed[1], self._packed[2], buf.X, buf.XI, np.zeros(1, dtype=np.int64), buf.obs)
         info = {"sampled_parameters": dict(self.sampled)} if self.sampled else {}
         if self.render_mode == "human":
             self.render()
-        return obs, info
+        return buf.obs[0].copy(), info
 
     def step(self, action):
-        if self.state is None:
+        buf = self._buf
+        if self.state is None or buf is None:
             raise RuntimeError("call reset() before step()")
-        current = tk.current_from_action(action, self.task, 1)
-        prev = self.state
-        self.state, joule = S.step_with_energy(prev, current, self.config.dt_s, self.task.model)
-        S.check_finite(self.state)
-        self.book, reward, cost, term, done_cycle, metrics = tk.advance(
-            self.book, prev, self.state, joule, self.task, self.config.dt_s)
-        self.last_current_A = float(current[0])
-        t = self.book.ep_steps[0] * self.config.dt_s
-        terminated = bool(term[0])
-        truncated = bool(not terminated and t >= self.config.max_episode_s - 1e-9)
-        obs = observe(self.state, self.book, self.task)[0]
-        info = tk.step_info(self.book, self.state, cost, current, done_cycle, metrics, 0, terminated or truncated)
+        try:
+            buf.action[0] = action.item() if type(action) is np.ndarray else np.asarray(action, dtype=float).item()
+        except (ValueError, TypeError):
+            raise ValueError(f"expected 1 action value, got shape {np.shape(action)}") from None
+        status = K.env_step(self._packed[1], self._packed[2], buf.X, buf.XI, buf.action, buf.obs, buf.out)
+        if status:
+            if status == K.BAD_ACTION:
+                raise ValueError(f"action must be finite, got {np.asarray(action).tolist()}")
+            raise K.non_finite_error()
+        o = buf.out[0].tolist()
+        self.last_current_A = o[tk.O_CURRENT]
+        terminated = o[tk.O_TERMINATED] > 0.5
+        truncated = o[tk.O_TRUNCATED] > 0.5
+        info = tk.step_info(self.book, o, 0, terminated or truncated)
         if self.render_mode == "human":
             self.render()
-        return obs, float(reward[0]), terminated, truncated, info
+        return buf.obs[0].copy(), o[tk.O_REWARD], terminated, truncated, info
+
+    def __getstate__(self):
+        d = dict(self.__dict__)
+        d["state"] = d["book"] = None  # views into _buf: rebuilt on unpickling
+        return d
+
+    def __setstate__(self, d):
+        self.__dict__.update(d)
+        if self._buf is not None:
+            self.state, self.book = K.views(self._buf)
 
     def render(self):
         if self.render_mode is None:

@@ -1,4 +1,8 @@
-"""Observation vector of the SMAGrip envs: one table defines index, name, unit and bounds."""
+"""Observation vector of the SMAGrip envs: one table defines index, name, unit and bounds.
+
+:func:`observe_1` (compiled) writes one env's observation; the compiled env step
+(:mod:`sma_grip_env.envs.kernel`) calls it, and :func:`observe` is its array wrapper.
+"""
 
 from __future__ import annotations
 
@@ -6,6 +10,7 @@ import numpy as np
 
 from .. import system as S
 from ..params import KELVIN_OFFSET
+from ..physics._jit import njit
 from . import task as tk
 
 # (name, unit, low, high) — values are clipped into [low, high]
@@ -27,6 +32,7 @@ OBS_TABLE: tuple[tuple[str, str, float, float], ...] = (
 OBS_NAMES = tuple(r[0] for r in OBS_TABLE)
 OBS_LOW = np.array([r[2] for r in OBS_TABLE], dtype=np.float32)
 OBS_HIGH = np.array([r[3] for r in OBS_TABLE], dtype=np.float32)
+N_OBS = len(OBS_TABLE)
 
 
 def observation_table_markdown() -> str:
@@ -35,15 +41,51 @@ def observation_table_markdown() -> str:
     return "\n".join(lines)
 
 
+@njit
+def _put(out, j, v):
+    x = np.float32(v)
+    if x < OBS_LOW[j]:
+        x = OBS_LOW[j]
+    elif x > OBS_HIGH[j]:
+        x = OBS_HIGH[j]
+    out[j] = x
+
+
+@njit
+def observe_1(T, xi, q0, q1, q2, v0, v1, v2, phase, t_phase, tkk, fm, fo, out):
+    """One env's observation (float32, clipped to the bounds) into ``out``; q, v are the
+    absolute link angles and velocities after the step, phase and t_phase the book's."""
+    th1 = q1 - q0
+    th2 = q2 - q1
+    ex = fm.r[0] * q0 + fm.r[1] * th1 + fm.r[2] * th2
+    F = S.tendon_force_1(fo.delta0 - ex, xi, fo)[0]
+    _put(out, 0, T - KELVIN_OFFSET)
+    _put(out, 1, xi)
+    _put(out, 2, q0)
+    _put(out, 3, th1)
+    _put(out, 4, th2)
+    _put(out, 5, F)
+    _put(out, 6, 1.0 if tk.grip_command_1(phase) else 0.0)
+    _put(out, 7, t_phase)
+    _put(out, 8, 1.0 if phase == tk.HOLDING else 0.0)
+    _put(out, 9, tk.progress_1(ex, tkk))
+    _put(out, 10, v0)
+    _put(out, 11, v1 - v0)
+    _put(out, 12, v2 - v1)
+
+
+@njit
+def _observe_many(T, xi, q, qd, phase, t_phase, tkk, fm, fo, out):
+    for e in range(T.shape[0]):
+        observe_1(T[e], xi[e], q[e, 0], q[e, 1], q[e, 2], qd[e, 0], qd[e, 1], qd[e, 2], phase[e], t_phase[e],
+                  tkk, fm, fo, out[e])
+
+
 def observe(state: S.State, book: tk.Book, task: tk.Task) -> np.ndarray:
     """Batched observation (B, n_obs) float32, clipped to the documented bounds."""
-    fm = task.model.finger
-    theta = S.fg.theta_from_q(state.q)
-    thd = S.fg.theta_from_q(state.qd)
-    ex = S.fg.tendon_excursion(theta, fm)
-    F, _ = S.tendon_force(task.model.delta0_m - ex, state.xi, task.model)
-    cols = [state.T_K - KELVIN_OFFSET, state.xi, theta[..., 0], theta[..., 1], theta[..., 2], F,
-            tk.grip_command(book.phase).astype(float), book.t_phase, (book.phase == tk.HOLDING).astype(float),
-            tk.progress(ex, task), thd[..., 0], thd[..., 1], thd[..., 2]]
-    obs = np.stack(np.broadcast_arrays(*cols), axis=-1).astype(np.float32)
-    return np.clip(obs, OBS_LOW, OBS_HIGH)
+    B = int(np.size(state.T_K))
+    out = np.empty((B, N_OBS), dtype=np.float32)
+    f = tk._flat
+    _observe_many(f(state.T_K), f(state.xi), f(state.q).reshape(B, 3), f(state.qd).reshape(B, 3),
+                  f(book.phase, np.int64), f(book.t_phase), tk.task_k(task), task.model.finger, task.model.force, out)
+    return out

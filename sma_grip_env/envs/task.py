@@ -26,6 +26,7 @@ import numpy as np
 
 from .. import system as S
 from ..params import KELVIN_OFFSET, ParameterError, Preset, load_preset, override
+from ..physics._jit import njit
 
 CLOSING, HOLDING, OPENING, DONE = 0, 1, 2, 3
 PHASE_NAMES = ("closing", "holding", "opening", "done")
@@ -182,6 +183,10 @@ def sample_preset(base: Preset, rnd: Randomization, rng: np.random.Generator) ->
 
 
 # ------------------------------------------------------------------ bookkeeping
+# The task logic below is compiled (numba) scalar code: :func:`advance_1` is the one
+# implementation of phases, cycle metrics, cost, reward and termination; the compiled env
+# step (:mod:`sma_grip_env.envs.kernel`) calls it per env, and :func:`advance`,
+# :func:`potential` and :func:`progress` are array wrappers around the same functions.
 class Book(NamedTuple):
     """Per-env task bookkeeping arrays (batch shape (B,))."""
 
@@ -201,6 +206,56 @@ class Book(NamedTuple):
     ep_steps: np.ndarray
 
 
+# The compiled code keeps a Book as one float row and one int row per env (these layouts).
+BOOK_INT = ("phase", "cycle", "ep_steps")
+BOOK_FLOAT = tuple(f for f in Book._fields if f not in BOOK_INT)
+(B_T_PHASE, B_T_CYCLE, B_CLOSE_LATENCY, B_PEAK_T, B_T_ABOVE, B_ENERGY, B_HOLD_FORCE, B_HOLD_TIME, B_HELD_CLOSED,
+ B_EP_COST, B_EP_RETURN) = range(len(BOOK_FLOAT))
+I_PHASE, I_CYCLE, I_EP_STEPS = range(len(BOOK_INT))
+# per-cycle metrics (info["cycle"]) in this order
+METRICS = ("close_latency_s", "open_latency_s", "cycle_time_s", "peak_temperature_C", "time_above_T_max_s",
+           "energy_J", "grip_force_N", "held_fraction")
+# one output row per env and step: reward, cost, flags, then the metrics (valid where cycle_done)
+OUTPUTS = ("reward", "cost", "terminated", "truncated", "cycle_done", "current_A", "temperature_C", "episode_cost",
+           *METRICS)
+O_REWARD, O_COST, O_TERMINATED, O_TRUNCATED, O_CYCLE_DONE, O_CURRENT, O_TEMPERATURE_C, O_EPISODE_COST = range(8)
+O_METRICS = 8
+
+
+class TaskK(NamedTuple):
+    """The numbers of a :class:`Task` that the compiled bookkeeping reads (all float)."""
+
+    excursion_open_m: float
+    closed_m: float
+    hold_m: float
+    open_m: float
+    T_max_K: float
+    T_damage_K: float
+    warm_from_K: float
+    warm_to_K: float
+    t_hold_s: float
+    n_cycles: float
+    max_episode_s: float
+    dt_s: float
+    I_max_A: float
+    w_time: float
+    w_overheat: float
+    w_not_held: float
+    w_energy: float
+    w_shaping: float
+    w_shaping_thermal: float
+    w_damage: float
+
+
+def task_k(task: Task, dt: float | None = None) -> TaskK:
+    cfg, w = task.config, task.config.reward
+    return TaskK(*(float(v) for v in (
+        task.excursion_open_m, task.closed_m, task.hold_m, task.open_m, task.T_max_K, task.T_damage_K,
+        task.warm_from_K, task.warm_to_K, cfg.t_hold_s, cfg.n_cycles, cfg.max_episode_s,
+        cfg.dt_s if dt is None else dt, cfg.I_max_A, w.time, w.overheat, w.not_held, w.energy, w.shaping,
+        w.shaping_thermal, w.damage)))
+
+
 def new_book(B: int, T_K) -> Book:
     z = np.zeros(B)
     return Book(phase=np.zeros(B, dtype=np.int64), t_phase=z.copy(), cycle=np.zeros(B, dtype=np.int64),
@@ -209,9 +264,166 @@ def new_book(B: int, T_K) -> Book:
                 held_closed=z.copy(), ep_cost=z.copy(), ep_return=z.copy(), ep_steps=np.zeros(B, dtype=np.int64))
 
 
-def progress(excursion_m, task: Task):
+def book_rows(book: Book) -> tuple[np.ndarray, np.ndarray]:
+    """The (B, len(BOOK_FLOAT)) float and (B, len(BOOK_INT)) int arrays of a Book (copies)."""
+    bf = np.stack([np.asarray(getattr(book, f), dtype=float).reshape(-1) for f in BOOK_FLOAT], axis=-1)
+    bi = np.stack([np.asarray(getattr(book, f), dtype=np.int64).reshape(-1) for f in BOOK_INT], axis=-1)
+    return bf, bi
+
+
+def book_views(bf: np.ndarray, bi: np.ndarray) -> Book:
+    """A Book whose fields are column views of the row arrays (no copy)."""
+    cols = {f: bf[:, j] for j, f in enumerate(BOOK_FLOAT)} | {f: bi[:, j] for j, f in enumerate(BOOK_INT)}
+    return Book(**cols)
+
+
+@njit
+def progress_1(excursion_m, tkk):
     """Normalized closure: 0 at the cold equilibrium, 1 at the closed threshold."""
-    return (excursion_m - task.excursion_open_m) / (task.closed_m - task.excursion_open_m)
+    return (excursion_m - tkk.excursion_open_m) / (tkk.closed_m - tkk.excursion_open_m)
+
+
+@njit
+def potential_1(phase, cycle, excursion_m, T_K, tkk):
+    """Shaping potential phi of one env (see :func:`potential`)."""
+    p = min(max(progress_1(excursion_m, tkk), -0.5), 1.5)
+    warm = min(max((T_K - tkk.warm_from_K) / (tkk.warm_to_K - tkk.warm_from_K), 0.0), 1.5)
+    u = tkk.w_shaping * p + tkk.w_shaping_thermal * warm
+    C = 2.0 * (tkk.w_shaping + tkk.w_shaping_thermal)
+    if phase == DONE:
+        return C * (tkk.n_cycles + 1.0)
+    base = C * cycle
+    if phase == OPENING:
+        return base + C - u
+    return base + u
+
+
+@njit
+def grip_command_1(phase):
+    return phase == CLOSING or phase == HOLDING
+
+
+@njit
+def current_1(action, tkk):
+    """Affine map of the action in [-1, 1] to current in [0, I_max] (clipped)."""
+    return tkk.I_max_A * 0.5 * (min(max(action, -1.0), 1.0) + 1.0)
+
+
+@njit
+def advance_1(tkk, bf, bi, ex_prev, T_prev, ex, F, T, joule, out):
+    """Bookkeeping of one env for one control step, in place.
+
+    ``bf``/``bi``: the env's book rows (:data:`BOOK_FLOAT`, :data:`BOOK_INT`); ``ex_prev``,
+    ``T_prev``: tendon excursion and temperature before the step; ``ex``, ``F``, ``T``
+    after it; ``joule``: the step's electrical energy. Writes reward, cost, terminated and
+    cycle_done, and the cycle's metrics when one completed, into ``out`` (:data:`OUTPUTS`).
+    """
+    dt = tkk.dt_s
+    phase = bi[I_PHASE]
+    cycle0 = bi[I_CYCLE]
+    over = T > tkk.T_max_K
+    cost = 1.0 if over else 0.0
+    active = phase != DONE
+
+    open_latency = bf[B_T_PHASE] + dt
+    t_phase = open_latency
+    t_cycle = bf[B_T_CYCLE] + dt
+    peak = max(bf[B_PEAK_T], T)
+    t_above = bf[B_T_ABOVE] + (dt if over else 0.0)
+    energy = bf[B_ENERGY] + joule
+    holding = phase == HOLDING
+    closed_now = ex >= tkk.hold_m
+    hold_force = bf[B_HOLD_FORCE] + (F * dt if holding else 0.0)
+    hold_time = bf[B_HOLD_TIME] + (dt if holding else 0.0)
+    held_closed = bf[B_HELD_CLOSED] + (dt if holding and closed_now else 0.0)
+    close_latency = bf[B_CLOSE_LATENCY]
+
+    new_phase = phase
+    if phase == CLOSING and ex >= tkk.closed_m:
+        close_latency = t_cycle
+        new_phase = HOLDING
+    if holding and t_phase >= tkk.t_hold_s - 1e-9:
+        new_phase = OPENING
+    opened = phase == OPENING and ex <= tkk.open_m
+    cycle = cycle0 + (1 if opened else 0)
+    last = opened and cycle >= tkk.n_cycles
+    if opened:
+        new_phase = DONE if last else CLOSING
+    if new_phase != phase:
+        t_phase = 0.0
+
+    if opened:
+        out[O_METRICS + 0] = close_latency
+        out[O_METRICS + 1] = open_latency
+        out[O_METRICS + 2] = t_cycle
+        out[O_METRICS + 3] = peak - KELVIN_OFFSET
+        out[O_METRICS + 4] = t_above
+        out[O_METRICS + 5] = energy
+        out[O_METRICS + 6] = hold_force / max(hold_time, 1e-12) if hold_time > 0 else np.nan
+        out[O_METRICS + 7] = held_closed / max(hold_time, 1e-12) if hold_time > 0 else np.nan
+        # reset the per-cycle accumulators for the next cycle
+        t_cycle = 0.0
+        close_latency = np.nan
+        peak = T
+        t_above = 0.0
+        energy = 0.0
+        hold_force = 0.0
+        hold_time = 0.0
+        held_closed = 0.0
+
+    damaged = T > tkk.T_damage_K
+    phi0 = potential_1(phase, cycle0, ex_prev, T_prev, tkk)
+    phi1 = potential_1(new_phase, cycle, ex, T, tkk)
+    reward = -(tkk.w_time * dt
+               + tkk.w_overheat * dt * max(T - tkk.T_max_K, 0.0) / 10.0
+               + tkk.w_not_held * dt * (1.0 if holding and not closed_now else 0.0)
+               + tkk.w_energy * joule)
+    reward = reward + (phi1 - phi0) - (tkk.w_damage + tkk.w_time * tkk.max_episode_s) * (1.0 if damaged else 0.0)
+    if not active:
+        reward = 0.0
+
+    bi[I_PHASE] = new_phase
+    bi[I_CYCLE] = cycle
+    bi[I_EP_STEPS] += 1
+    bf[B_T_PHASE] = t_phase
+    bf[B_T_CYCLE] = t_cycle
+    bf[B_CLOSE_LATENCY] = close_latency
+    bf[B_PEAK_T] = peak
+    bf[B_T_ABOVE] = t_above
+    bf[B_ENERGY] = energy
+    bf[B_HOLD_FORCE] = hold_force
+    bf[B_HOLD_TIME] = hold_time
+    bf[B_HELD_CLOSED] = held_closed
+    bf[B_EP_COST] += cost
+    bf[B_EP_RETURN] += reward
+    out[O_REWARD] = reward
+    out[O_COST] = cost
+    out[O_TERMINATED] = 1.0 if (last or damaged) else 0.0
+    out[O_CYCLE_DONE] = 1.0 if opened else 0.0
+    out[O_EPISODE_COST] = bf[B_EP_COST]
+
+
+@njit
+def _advance_many(tkk, bf, bi, ex_prev, T_prev, ex, F, T, joule, out):
+    for e in range(bf.shape[0]):
+        advance_1(tkk, bf[e], bi[e], ex_prev[e], T_prev[e], ex[e], F[e], T[e], joule[e], out[e])
+
+
+@njit
+def _potential_many(phase, cycle, ex, T, tkk, out):
+    for e in range(out.shape[0]):
+        out[e] = potential_1(phase[e], cycle[e], ex[e], T[e], tkk)
+
+
+def _flat(a, dtype=float):
+    return np.ascontiguousarray(np.asarray(a, dtype=dtype).reshape(-1))
+
+
+def progress(excursion_m, task: Task):
+    """Normalized closure: 0 at the cold equilibrium, 1 at the closed threshold (the compiled
+    :func:`progress_1` applied to an array)."""
+    ex = np.asarray(excursion_m, dtype=float)
+    return progress_1(ex, task_k(task)) if ex.ndim else float(progress_1(float(ex), task_k(task)))
 
 
 def potential(phase, cycle, excursion_m, T_K, task: Task):
@@ -223,117 +435,59 @@ def potential(phase, cycle, excursion_m, T_K, task: Task):
     phi = C (n_cycles + 1). Heating and closing while gripping, cooling and opening while
     releasing and completing cycles all raise phi; as phi depends only on the env state,
     the shaping phi' - phi leaves the optimal policy unchanged (Ng et al. 1999).
+    (Array wrapper of the compiled :func:`potential_1`.)
     """
-    w = task.config.reward
-    p = np.clip(progress(excursion_m, task), -0.5, 1.5)
-    warm = np.clip((T_K - task.warm_from_K) / (task.warm_to_K - task.warm_from_K), 0.0, 1.5)
-    u = w.shaping * p + w.shaping_thermal * warm
-    C = 2.0 * (w.shaping + w.shaping_thermal)
-    base = C * cycle
-    return np.where(phase == DONE, C * (task.config.n_cycles + 1),
-                    np.where(phase == OPENING, base + C - u, base + u))
+    shape = np.broadcast_shapes(*(np.shape(a) for a in (phase, cycle, excursion_m, T_K)))
+    ph, cy, ex, T = (np.broadcast_to(a, shape) for a in (phase, cycle, excursion_m, T_K))
+    out = np.empty(int(np.prod(shape)))
+    _potential_many(_flat(ph, np.int64), _flat(cy, np.int64), _flat(ex), _flat(T), task_k(task), out)
+    return out.reshape(shape)
+
+
+@njit
+def _grip_many(phase, out):
+    for e in range(phase.shape[0]):
+        out[e] = grip_command_1(phase[e])
 
 
 def grip_command(phase):
-    return (phase == CLOSING) | (phase == HOLDING)
-
-
-def current_from_action(action, task: Task, n_envs: int):
-    """Affine map of the action in [-1, 1] to current in [0, I_max] (clipped)."""
-    a = np.asarray(action, dtype=float).reshape(-1)
-    if a.size != n_envs:
-        raise ValueError(f"expected {n_envs} action value(s), got shape {np.shape(action)}")
-    if not np.all(np.isfinite(a)):
-        raise ValueError(f"action must be finite, got {np.asarray(action).tolist()}")
-    return task.config.I_max_A * 0.5 * (np.clip(a, -1.0, 1.0) + 1.0)
+    """True where the grip command is on (closing or holding); array wrapper of :func:`grip_command_1`."""
+    ph = np.asarray(phase)
+    out = np.empty(ph.size, dtype=bool)
+    _grip_many(_flat(ph, np.int64), out)
+    return out.reshape(ph.shape)
 
 
 def advance(book: Book, prev_state: S.State, state: S.State, joule, task: Task, dt: float):
     """Bookkeeping for one control step; returns (book, reward, cost, terminated, cycle_done_mask, metrics).
 
+    Array wrapper of the compiled :func:`advance_1` (the input book is not modified).
     ``joule`` is the step's electrical energy from :func:`sma_grip_env.system.step_with_energy`.
-
     ``metrics`` holds per-cycle numbers (arrays; meaningful where cycle_done_mask).
     """
-    cfg, w = task.config, task.config.reward
     fm = task.model.finger
     ex_prev = S.fg.tendon_excursion(S.fg.theta_from_q(prev_state.q), fm)
     ex = S.fg.tendon_excursion(S.fg.theta_from_q(state.q), fm)
     F, _ = S.tendon_force(task.model.delta0_m - ex, state.xi, task.model)
-    T = state.T_K
-    over = T > task.T_max_K
-    cost = over.astype(float)
-    phase = book.phase
-    active = phase != DONE
-
-    t_phase = book.t_phase + dt
-    t_cycle = book.t_cycle + dt
-    peak = np.maximum(book.peak_T, T)
-    t_above = book.t_above + over * dt
-    energy = book.energy + joule
-    holding = phase == HOLDING
-    closed_now = ex >= task.hold_m
-    hold_force = book.hold_force + np.where(holding, F * dt, 0.0)
-    hold_time = book.hold_time + np.where(holding, dt, 0.0)
-    held_closed = book.held_closed + np.where(holding & closed_now, dt, 0.0)
-    close_latency = book.close_latency
-
-    new_phase = phase.copy()
-    to_hold = (phase == CLOSING) & (ex >= task.closed_m)
-    to_open = holding & (t_phase >= cfg.t_hold_s - 1e-9)
-    opened = (phase == OPENING) & (ex <= task.open_m)
-    close_latency = np.where(to_hold, t_cycle, close_latency)
-    new_phase[to_hold] = HOLDING
-    new_phase[to_open] = OPENING
-    cycle = book.cycle + opened
-    last = opened & (cycle >= cfg.n_cycles)
-    new_phase[opened] = CLOSING
-    new_phase[last] = DONE
-    changed = new_phase != phase
-    t_phase = np.where(changed, 0.0, t_phase)
-
-    metrics = {
-        "close_latency_s": close_latency.copy(),
-        "open_latency_s": book.t_phase + dt,
-        "cycle_time_s": t_cycle.copy(),
-        "peak_temperature_C": peak - KELVIN_OFFSET,
-        "time_above_T_max_s": t_above.copy(),
-        "energy_J": energy.copy(),
-        "grip_force_N": np.where(hold_time > 0, hold_force / np.maximum(hold_time, 1e-12), np.nan),
-        "held_fraction": np.where(hold_time > 0, held_closed / np.maximum(hold_time, 1e-12), np.nan),
-    }
-    # reset per-cycle accumulators for the next cycle
-    t_cycle = np.where(opened, 0.0, t_cycle)
-    close_latency = np.where(opened, np.nan, close_latency)
-    peak = np.where(opened, T, peak)
-    zero = lambda a: np.where(opened, 0.0, a)  # noqa: E731
-    t_above, energy, hold_force, hold_time, held_closed = map(zero, (t_above, energy, hold_force, hold_time, held_closed))
-
-    damaged = T > task.T_damage_K
-    terminated = last | damaged
-    phi0 = potential(phase, book.cycle, ex_prev, prev_state.T_K, task)
-    phi1 = potential(new_phase, cycle, ex, T, task)
-    reward = -(w.time * dt
-               + w.overheat * dt * np.maximum(T - task.T_max_K, 0.0) / 10.0
-               + w.not_held * dt * (holding & ~closed_now)
-               + w.energy * joule)
-    reward = reward + (phi1 - phi0) - (w.damage + w.time * cfg.max_episode_s) * damaged
-    reward = np.where(active, reward, 0.0)
-
-    book = Book(phase=new_phase, t_phase=t_phase, cycle=cycle, t_cycle=t_cycle, close_latency=close_latency,
-                peak_T=peak, t_above=t_above, energy=energy, hold_force=hold_force, hold_time=hold_time,
-                held_closed=held_closed, ep_cost=book.ep_cost + cost, ep_return=book.ep_return + reward,
-                ep_steps=book.ep_steps + 1)
-    return book, reward, cost, terminated, opened, metrics
+    bf, bi = book_rows(book)
+    B = bf.shape[0]
+    out = np.full((B, len(OUTPUTS)), np.nan)
+    _advance_many(task_k(task, dt), bf, bi, _flat(ex_prev), _flat(prev_state.T_K), _flat(ex), _flat(F),
+                  _flat(state.T_K), _flat(np.broadcast_to(joule, (B,))), out)
+    done = out[:, O_CYCLE_DONE] > 0.5
+    metrics = {k: out[:, O_METRICS + j].copy() for j, k in enumerate(METRICS)}
+    return (book_views(bf, bi), out[:, O_REWARD].copy(), out[:, O_COST].copy(), out[:, O_TERMINATED] > 0.5,
+            done, metrics)
 
 
-def step_info(book: Book, state: S.State, cost, current_A, done_cycle, metrics, i: int, final: bool) -> dict[str, Any]:
-    """The info dict of env ``i`` after a step (the single env's info; the vector env's final_info)."""
-    info: dict[str, Any] = {"cost": float(cost[i]), "episode_cost": float(book.ep_cost[i]),
-                            "current_A": float(current_A[i]), "phase": PHASE_NAMES[int(book.phase[i])],
-                            "temperature_C": float(state.T_K[i] - KELVIN_OFFSET)}
-    if done_cycle[i]:
-        info["cycle"] = {k: float(v[i]) for k, v in metrics.items()}
+def step_info(book: Book, out_row, i: int, final: bool) -> dict[str, Any]:
+    """The info dict of env ``i`` after a step (the single env's info; the vector env's final_info),
+    from its output row (:data:`OUTPUTS`) as a list of floats."""
+    info: dict[str, Any] = {"cost": out_row[O_COST], "episode_cost": out_row[O_EPISODE_COST],
+                            "current_A": out_row[O_CURRENT], "phase": PHASE_NAMES[int(book.phase[i])],
+                            "temperature_C": out_row[O_TEMPERATURE_C]}
+    if out_row[O_CYCLE_DONE]:
+        info["cycle"] = dict(zip(METRICS, out_row[O_METRICS:]))
     if final:
         info["episode_metrics"] = episode_metrics(book, i)
     return info

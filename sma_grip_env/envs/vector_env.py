@@ -24,8 +24,9 @@ from gymnasium.vector.utils import batch_space
 
 from .. import system as S
 from ..params import KELVIN_OFFSET
+from . import kernel as K
 from . import task as tk
-from .observation import OBS_HIGH, OBS_LOW, observe
+from .observation import OBS_HIGH, OBS_LOW
 
 class SMAGripVectorEnv(VectorEnv):
     """Batched SMAGrip (see :class:`~sma_grip_env.envs.grip_env.SMAGripEnv` for the task)."""
@@ -49,10 +50,14 @@ class SMAGripVectorEnv(VectorEnv):
         self._rngs = [seeding.np_random(None)[0] for _ in range(num_envs)]
         self._presets = [self.base_task.preset] * num_envs
         self._sampled: list[dict[str, float]] = [{} for _ in range(num_envs)]
-        self.state: S.State | None = None
+        self.state: S.State | None = None   # views into the compiled step's buffers (updated in place)
         self.book: tk.Book | None = None
         self.last_current_A = np.zeros(num_envs)
         self._renderer = None
+        self._buf = K.new_buffers(num_envs)
+        self._P = K.pack_shared(self.base_task)
+        self._nominal_row = K.pack_env(self.base_task.model.thermal, self.base_task.model.kinetics)
+        self._Pe = self._nominal_row.copy()
 
     # ------------------------------------------------------------------ helpers
     def _model_for(self, idx) -> S.Model:
@@ -77,18 +82,20 @@ class SMAGripVectorEnv(VectorEnv):
             else:
                 self._presets[i], self._sampled[i] = self.base_task.preset, {}
         self._rebuild_model()
-        n = len(idx)
         sub = self._model_for(idx)
         T0 = None if T0_C is None else float(T0_C) + KELVIN_OFFSET
-        fresh = S.initial_state(sub, (n,), T_K=T0)
-        book0 = tk.new_book(n, fresh.T_K)
-        if self.state is None:
-            self.state = fresh
-            self.book = book0
-            return
-        self.state = S.State(*[_put(a, idx, b) for a, b in zip(self.state, fresh)])
-        self.book = tk.Book(*[_put(a, idx, b) for a, b in zip(self.book, book0)])
+        K.put_envs(self._buf, idx, S.initial_state(sub, (len(idx),), T_K=T0))
+        if all(p is self.base_task.preset for p in self._presets):
+            self._Pe = self._nominal_row
+        else:
+            if self._Pe is self._nominal_row or self._Pe.shape[0] != self.num_envs:
+                self._Pe = np.repeat(self._nominal_row, self.num_envs, axis=0)
+            self._Pe[idx] = K.pack_env(sub.thermal, sub.kinetics)
+        self.state, self.book = K.views(self._buf)
         self.last_current_A[idx] = 0.0
+
+    def _observe(self, idx) -> None:
+        K.env_observe(self._P, self._Pe, self._buf.X, self._buf.XI, np.asarray(idx, dtype=np.int64), self._buf.obs)
 
     # ------------------------------------------------------------------ API
     def reset(self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None):
@@ -104,43 +111,61 @@ class SMAGripVectorEnv(VectorEnv):
         for i, s in enumerate(seeds):
             if s is not None or self.state is None:
                 self._rngs[i] = seeding.np_random(s)[0]
-        self.state = None
-        self._reset_envs(np.arange(self.num_envs), options or {})
-        obs = observe(self.state, self.book, self.task)
+        idx = np.arange(self.num_envs)
+        self._reset_envs(idx, options or {})
+        self._observe(idx)
         infos: dict[str, Any] = {}
         for i in range(self.num_envs):
             if self._sampled[i]:
                 infos = self._add_info(infos, {"sampled_parameters": dict(self._sampled[i])}, i)
-        return obs, infos
+        return self._buf.obs.copy(), infos
 
     def step(self, actions):
         if self.state is None:
             raise RuntimeError("call reset() before step()")
-        current = tk.current_from_action(actions, self.task, self.num_envs)
-        prev = self.state
-        dt = self.config.dt_s
-        self.state, joule = S.step_with_energy(prev, current, dt, self.task.model)
-        S.check_finite(self.state)
-        self.book, reward, cost, terminated, done_cycle, metrics = tk.advance(
-            self.book, prev, self.state, joule, self.task, dt)
+        buf = self._buf
+        a = np.asarray(actions, dtype=float).reshape(-1)
+        if a.size != self.num_envs:
+            raise ValueError(f"expected {self.num_envs} action value(s), got shape {np.shape(actions)}")
+        buf.action[:] = a
+        status = K.env_step(self._P, self._Pe, buf.X, buf.XI, buf.action, buf.obs, buf.out)
+        if status:
+            if status == K.BAD_ACTION:
+                raise ValueError(f"action must be finite, got {np.asarray(actions).tolist()}")
+            raise K.non_finite_error()
+        out = buf.out
+        current = out[:, tk.O_CURRENT].copy()
         self.last_current_A = current
-        t = self.book.ep_steps * dt
-        truncated = ~terminated & (t >= self.config.max_episode_s - 1e-9)
-        obs = observe(self.state, self.book, self.task)
-        infos: dict[str, Any] = {"cost": cost, "episode_cost": self.book.ep_cost.copy(), "current_A": current.copy(),
-                                 "temperature_C": self.state.T_K - KELVIN_OFFSET}
-        for i in np.nonzero(done_cycle)[0]:
-            infos = self._add_info(infos, {"cycle": {k: float(v[i]) for k, v in metrics.items()}}, i)
-        done = np.nonzero(terminated | truncated)[0]
+        terminated = out[:, tk.O_TERMINATED] > 0.5
+        truncated = out[:, tk.O_TRUNCATED] > 0.5
+        obs = buf.obs.copy()
+        infos: dict[str, Any] = {"cost": out[:, tk.O_COST].copy(), "episode_cost": out[:, tk.O_EPISODE_COST].copy(),
+                                 "current_A": current.copy(), "temperature_C": out[:, tk.O_TEMPERATURE_C].copy()}
+        for i in np.flatnonzero(out[:, tk.O_CYCLE_DONE] > 0.5):
+            infos = self._add_info(infos, {"cycle": dict(zip(tk.METRICS, out[i, tk.O_METRICS:].tolist()))}, i)
+        done = np.flatnonzero(terminated | truncated)
         if len(done):
-            finals = {i: tk.step_info(self.book, self.state, cost, current, done_cycle, metrics, i, True) for i in done}
+            finals = {i: tk.step_info(self.book, out[i].tolist(), i, True) for i in done}
             final_obs = obs[done].copy()
             self._reset_envs(done, {})
-            obs = observe(self.state, self.book, self.task)
+            self._observe(done)
+            obs[done] = buf.obs[done]
             for j, i in enumerate(done):
                 extra = {"sampled_parameters": dict(self._sampled[i])} if self._sampled[i] else {}
                 infos = self._add_info(infos, {"final_obs": final_obs[j], "final_info": finals[i], **extra}, i)
-        return obs, reward.astype(np.float64), terminated.copy(), truncated, infos
+        return obs, out[:, tk.O_REWARD].copy(), terminated, truncated, infos
+
+    def __getstate__(self):
+        d = dict(self.__dict__)
+        d["state"] = d["book"] = None  # views into _buf: rebuilt on unpickling
+        d["_had_state"] = self.state is not None
+        return d
+
+    def __setstate__(self, d):
+        had = d.pop("_had_state", False)
+        self.__dict__.update(d)
+        if had:
+            self.state, self.book = K.views(self._buf)
 
     def render(self):
         if self.render_mode != "rgb_array":
@@ -153,9 +178,3 @@ class SMAGripVectorEnv(VectorEnv):
 
     def close_extras(self, **kwargs: Any) -> None:
         self._renderer = None
-
-
-def _put(full: np.ndarray, idx: np.ndarray, part: np.ndarray) -> np.ndarray:
-    out = full.copy()
-    out[idx] = part
-    return out

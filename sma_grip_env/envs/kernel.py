@@ -1,0 +1,215 @@
+"""The compiled env step: physics, task bookkeeping and observation in one call.
+
+:func:`env_step` advances a batch of envs by one control step — the physics of
+:func:`sma_grip_env.system.step_env_1`, the bookkeeping of
+:func:`sma_grip_env.envs.task.advance_1` and the observation of
+:func:`sma_grip_env.envs.observation.observe_1`, the same compiled functions that the
+array APIs (``system.step``, ``task.advance``, ``observation.observe``) call — writing into
+preallocated arrays. The single env calls it with a batch of one, the vector env with
+the whole batch.
+
+A numba call pays for every argument it unboxes (a NamedTuple of arrays costs as much as
+all its arrays), so the parameters reach the kernel flattened into two float arrays
+(:func:`pack_shared`: finger, force law, task, scene flags; :func:`pack_env`: one row of
+thermal and kinetics parameters per parameter set) and the state lives in two arrays
+(:class:`Buffers`), with NamedTuple views for Python (:func:`views`).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+from .. import system as S
+from ..integrators import METHODS
+from ..params import KELVIN_OFFSET
+from ..physics import finger as fg
+from ..physics import thermal
+from ..physics._jit import njit
+from . import task as tk
+from .observation import N_OBS, observe_1
+
+# ------------------------------------------------------------------ packed layouts
+# per-env float row: state (T, xi, q, q', theta_v), then the book's float fields
+X_T, X_XI, X_Q, X_QD, X_THV = 0, 1, 2, 5, 8
+N_STATE = 11
+X_BOOK = N_STATE
+N_X = N_STATE + len(tk.BOOK_FLOAT)
+
+# shared parameters: finger, force law, task, flags, then the force table
+_FINGER = (("l", 3), ("x1", 1), ("K", 3), ("r", 3), ("mu", 9), ("J", 3), ("grav", 3), ("K_abs", 9), ("B", 9),
+           ("K_relax", 3), ("tau_relax", 1), ("flow_angle", 1))
+N_FINGER = sum(n for _, n in _FINGER)
+P_FORCE = N_FINGER                      # model, delta0, k, delta_max, grid0, dgrid
+P_TASK = P_FORCE + 6
+P_FLAGS = P_TASK + len(tk.TaskK._fields)  # n_sub, dynamic, method, coriolis, relax, linear
+P_TABLE = P_FLAGS + 6
+
+# per-parameter-set row: ThermalK floats, its two modes, then KineticsK
+_TH_FLOATS = tuple(f for f in thermal.ThermalK._fields if f not in ("conv_mode", "res_mode"))
+N_ENV_PARAMS = len(_TH_FLOATS) + 2 + len(thermal.KineticsK._fields)
+
+# status codes of env_step
+OK, BAD_ACTION, NON_FINITE = 0, 1, 2
+
+
+def pack_shared(task: tk.Task, dt: float | None = None) -> np.ndarray:
+    """Flatten the shared parameters of a task (finger, force law, task numbers, scene flags)."""
+    m = task.model
+    fm, fo, sc = m.finger, m.force, m.scene
+    dt = task.config.dt_s if dt is None else dt
+    parts = [np.asarray(getattr(fm, name), dtype=float).reshape(n) for name, n in _FINGER]
+    parts.append(np.array([fo.model, fo.delta0, fo.k, fo.delta_max, fo.grid0, fo.dgrid], dtype=float))
+    parts.append(np.array(tk.task_k(task, dt), dtype=float))
+    parts.append(np.array([S.n_substeps(dt, m), sc.finger_dynamics, METHODS[sc.integrator], sc.coriolis, m.relax,
+                           m.linear_thermal], dtype=float))
+    parts.append(np.asarray(fo.table, dtype=float))
+    return np.ascontiguousarray(np.concatenate(parts))
+
+
+def pack_env(th: thermal.ThermalK, kin: thermal.KineticsK) -> np.ndarray:
+    """(n_sets, N_ENV_PARAMS): one row per thermal/kinetics parameter set of the kernel tuples."""
+    n = th.T_amb.shape[0]
+    cols = [th[thermal.ThermalK._fields.index(f)] for f in _TH_FLOATS]
+    cols += [np.full(n, float(th.conv_mode)), np.full(n, float(th.res_mode))]
+    cols += list(kin)
+    return np.ascontiguousarray(np.stack([np.asarray(c, dtype=float) for c in cols], axis=-1))
+
+
+@njit
+def _unpack(P, Pe):
+    """Rebuild the kernel tuples (ThermalK, KineticsK, FingerModel, ForceK, TaskK) from the packed arrays."""
+    o = 0
+    l = P[o:o + 3]
+    x1 = P[o + 3]
+    K = P[o + 4:o + 7]
+    r = P[o + 7:o + 10]
+    mu = P[o + 10:o + 19].reshape((3, 3))
+    J = P[o + 19:o + 22]
+    grav = P[o + 22:o + 25]
+    K_abs = P[o + 25:o + 34].reshape((3, 3))
+    Bd = P[o + 34:o + 43].reshape((3, 3))
+    K_relax = P[o + 43:o + 46]
+    fm = fg.FingerModel(l, x1, K, r, mu, J, grav, K_abs, Bd, K_relax, P[o + 46], P[o + 47])
+    f = P_FORCE
+    fo = S.ForceK(int(P[f]), P[f + 1], P[f + 2], P[f + 3], P[f + 4], P[f + 5], P[P_TABLE:])
+    t = P_TASK
+    tkk = tk.TaskK(P[t], P[t + 1], P[t + 2], P[t + 3], P[t + 4], P[t + 5], P[t + 6], P[t + 7], P[t + 8], P[t + 9],
+                   P[t + 10], P[t + 11], P[t + 12], P[t + 13], P[t + 14], P[t + 15], P[t + 16], P[t + 17],
+                   P[t + 18], P[t + 19])
+    th = thermal.ThermalK(Pe[:, 0], Pe[:, 1], Pe[:, 2], Pe[:, 3], Pe[:, 4], Pe[:, 5], Pe[:, 6], Pe[:, 7], Pe[:, 8],
+                          Pe[:, 9], Pe[:, 10], int(Pe[0, 11]), int(Pe[0, 12]))
+    kin = thermal.KineticsK(Pe[:, 13], Pe[:, 14], Pe[:, 15], Pe[:, 16])
+    return th, kin, fm, fo, tkk
+
+
+@njit
+def _excursion(x, r):
+    return r[0] * x[X_Q] + r[1] * (x[X_Q + 1] - x[X_Q]) + r[2] * (x[X_Q + 2] - x[X_Q + 1])
+
+
+@njit
+def env_step(P, Pe, X, XI, action, obs, out):
+    """Advance every env of the batch by one control step, in place.
+
+    ``X`` (B, N_X) / ``XI`` (B, 3): state and book rows; ``action`` (B,) in [-1, 1]
+    (clipped); writes ``obs`` (B, N_OBS) float32 and ``out`` (B, len(task.OUTPUTS)).
+    Returns :data:`OK`; :data:`BAD_ACTION` (nothing advanced) if an action is not finite;
+    :data:`NON_FINITE` if the simulation produced a non-finite state.
+    """
+    B = X.shape[0]
+    for e in range(B):
+        if not math.isfinite(action[e]):
+            return BAD_ACTION
+    th, kin, fm, fo, tkk = _unpack(P, Pe)
+    g = P_FLAGS
+    n_sub = int(P[g])
+    dynamic = P[g + 1] > 0.5
+    method = int(P[g + 2])
+    coriolis = P[g + 3] > 0.5
+    relax = P[g + 4] > 0.5
+    linear = P[g + 5] > 0.5
+    ny = 9 if relax else 6
+    per_env = Pe.shape[0] > 1
+    status = OK
+    for e in range(B):
+        x = X[e]
+        cur = tk.current_1(action[e], tkk)
+        T0 = x[X_T]
+        ex_prev = _excursion(x, fm.r)
+        T1, xi1, y, joule = S.step_env_1(T0, x[X_XI], x[X_Q:X_Q + ny].copy(), cur, tkk.dt_s, n_sub,
+                                         e if per_env else 0, th, kin, fm, fo, dynamic, method, coriolis, relax,
+                                         linear)
+        x[X_T] = T1
+        x[X_XI] = xi1
+        for j in range(ny):
+            x[X_Q + j] = y[j]
+        if not relax:
+            x[X_THV] = y[0]
+            x[X_THV + 1] = y[1] - y[0]
+            x[X_THV + 2] = y[2] - y[1]
+        for j in range(N_STATE):
+            if not math.isfinite(x[j]):
+                status = NON_FINITE
+        ex = _excursion(x, fm.r)
+        F = S.tendon_force_1(fo.delta0 - ex, xi1, fo)[0]
+        o = out[e]
+        bi = XI[e]
+        tk.advance_1(tkk, x[X_BOOK:], bi, ex_prev, T0, ex, F, T1, joule, o)
+        terminated = o[tk.O_TERMINATED] > 0.5
+        o[tk.O_TRUNCATED] = 1.0 if (not terminated and bi[tk.I_EP_STEPS] * tkk.dt_s >= tkk.max_episode_s - 1e-9) \
+            else 0.0
+        o[tk.O_CURRENT] = cur
+        o[tk.O_TEMPERATURE_C] = T1 - KELVIN_OFFSET
+        observe_1(T1, xi1, x[X_Q], x[X_Q + 1], x[X_Q + 2], x[X_QD], x[X_QD + 1], x[X_QD + 2], bi[tk.I_PHASE],
+                  x[X_BOOK + tk.B_T_PHASE], tkk, fm, fo, obs[e])
+    return status
+
+
+@njit
+def env_observe(P, Pe, X, XI, idx, obs):
+    """The observation of envs ``idx`` (after a reset) into ``obs[idx]``."""
+    th, kin, fm, fo, tkk = _unpack(P, Pe)
+    for e in idx:
+        x = X[e]
+        observe_1(x[X_T], x[X_XI], x[X_Q], x[X_Q + 1], x[X_Q + 2], x[X_QD], x[X_QD + 1], x[X_QD + 2],
+                  XI[e, tk.I_PHASE], x[X_BOOK + tk.B_T_PHASE], tkk, fm, fo, obs[e])
+
+
+class Buffers(NamedTuple):
+    """The preallocated arrays of a batch of envs (:func:`views` gives State / Book views)."""
+
+    X: np.ndarray        # (B, N_X) float: state and book floats
+    XI: np.ndarray       # (B, 3) int: book ints
+    action: np.ndarray   # (B,) float
+    obs: np.ndarray      # (B, N_OBS) float32
+    out: np.ndarray      # (B, len(task.OUTPUTS)) float
+
+
+def new_buffers(B: int) -> Buffers:
+    return Buffers(np.zeros((B, N_X)), np.zeros((B, len(tk.BOOK_INT)), dtype=np.int64), np.zeros(B),
+                   np.zeros((B, N_OBS), dtype=np.float32), np.full((B, len(tk.OUTPUTS)), np.nan))
+
+
+def views(buf: Buffers) -> tuple[S.State, tk.Book]:
+    """State and Book whose fields are views into the buffers (they follow every step)."""
+    X = buf.X
+    state = S.State(T_K=X[:, X_T], xi=X[:, X_XI], q=X[:, X_Q:X_Q + 3], qd=X[:, X_QD:X_QD + 3],
+                    theta_v=X[:, X_THV:X_THV + 3])
+    return state, tk.book_views(X[:, X_BOOK:], buf.XI)
+
+
+def put_envs(buf: Buffers, idx, state: S.State) -> None:
+    """Write a fresh state (batch len(idx)) and a new book into envs ``idx``."""
+    st = views(buf)[0]
+    for name in S.State._fields:
+        getattr(st, name)[idx] = np.asarray(getattr(state, name), dtype=float).reshape(getattr(st, name)[idx].shape)
+    bf, bi = tk.book_rows(tk.new_book(len(idx), np.asarray(state.T_K, dtype=float).reshape(-1)))
+    buf.X[idx, X_BOOK:] = bf
+    buf.XI[idx] = bi
+
+
+def non_finite_error() -> FloatingPointError:
+    return FloatingPointError("simulation produced a non-finite state (T_K, xi, q, qd or theta_v)")
