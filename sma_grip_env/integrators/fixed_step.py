@@ -26,11 +26,17 @@ METHODS = {"ros2": 0, "implicit_euler": 1, "rk4": 2, "euler": 3}
 
 
 @njit
-def lu_solve_small(A, b):
-    """Solve A x = b for a small dense A by Gaussian elimination with partial pivoting."""
-    n = b.shape[0]
-    M = A.copy()
-    x = b.copy()
+def lu_factor_small(A):
+    """Gaussian elimination with partial pivoting of a small dense A: returns (LU, piv), the
+    multipliers below the diagonal (as computed at each column, not permuted afterwards),
+    U on and above it, and the pivot row chosen at each column."""
+    return _lu_factor_inplace(A.copy())
+
+
+@njit
+def _lu_factor_inplace(M):
+    n = M.shape[0]
+    piv = np.empty(n, dtype=np.int64)
     for c in range(n):
         p = c
         big = abs(M[c, c])
@@ -38,23 +44,50 @@ def lu_solve_small(A, b):
             if abs(M[r, c]) > big:
                 big = abs(M[r, c])
                 p = r
+        piv[c] = p
         if p != c:
-            for k in range(n):
+            for k in range(c, n):
                 M[c, k], M[p, k] = M[p, k], M[c, k]
-            x[c], x[p] = x[p], x[c]
         inv = 1.0 / M[c, c]
         for r in range(c + 1, n):
             fac = M[r, c] * inv
+            M[r, c] = fac
             if fac != 0.0:
                 for k in range(c + 1, n):
                     M[r, k] -= fac * M[c, k]
+    return M, piv
+
+
+@njit
+def lu_solve_factored(LU, piv, b):
+    """x = A^-1 b from :func:`lu_factor_small` (the same operations as eliminating b with A)."""
+    return _lu_solve_inplace(LU, piv, b.copy())
+
+
+@njit
+def _lu_solve_inplace(LU, piv, x):
+    n = x.shape[0]
+    for c in range(n):
+        p = piv[c]
+        if p != c:
+            x[c], x[p] = x[p], x[c]
+        for r in range(c + 1, n):
+            fac = LU[r, c]
+            if fac != 0.0:
                 x[r] -= fac * x[c]
     for c in range(n - 1, -1, -1):
         s = x[c]
         for k in range(c + 1, n):
-            s -= M[c, k] * x[k]
-        x[c] = s / M[c, c]
+            s -= LU[c, k] * x[k]
+        x[c] = s / LU[c, c]
     return x
+
+
+@njit
+def lu_solve_small(A, b):
+    """Solve A x = b for a small dense A by Gaussian elimination with partial pivoting."""
+    LU, piv = lu_factor_small(A)
+    return lu_solve_factored(LU, piv, b)
 
 
 @njit_inline
@@ -77,6 +110,8 @@ def ros2_step(f, jac, dfdt, t, y, h, args):
 
     W k1 = f(t, y) + g h f_t;  W k2 = f(t + h, y + h k1) - 2 k1 - g h f_t;
     y+ = y + 3/2 h k1 + 1/2 h k2.
+
+    W is factored once for both stages.
     """
     n = y.shape[0]
     gh = ROS2_GAMMA * h
@@ -84,8 +119,9 @@ def ros2_step(f, jac, dfdt, t, y, h, args):
     for i in range(n):
         W[i, i] += 1.0
     ft = gh * dfdt(t, y, *args)
-    k1 = lu_solve_small(W, f(t, y, *args) + ft)
-    k2 = lu_solve_small(W, f(t + h, y + h * k1, *args) - 2.0 * k1 - ft)
+    LU, piv = _lu_factor_inplace(W)
+    k1 = _lu_solve_inplace(LU, piv, f(t, y, *args) + ft)
+    k2 = _lu_solve_inplace(LU, piv, f(t + h, y + h * k1, *args) - 2.0 * k1 - ft)
     return y + 1.5 * h * k1 + 0.5 * h * k2
 
 
