@@ -2,7 +2,8 @@
 
 Run from the repository root: ``python scripts/record_env_reference.py`` writes
 ``tests/data/env_reference.npz``. It was run on the code before the task bookkeeping and
-the observation moved into compiled code (commit 554f043), so the test checks that the
+the observation moved into compiled code (commit 554f043; re-recorded at 22d116e, the numpy
+bookkeeping with the calibrated default preset), so the test checks that the
 compiled env reproduces those trajectories (observations, rewards, termination, infos).
 
 Each scenario steps the env with recorded actions: a mix of uniform random actions,
@@ -29,12 +30,12 @@ OUT = ROOT / "tests" / "data" / "env_reference.npz"
 
 # name -> (env kwargs, reset options, n_steps, seed)
 SINGLE = {
-    "default_full": (dict(n_cycles=2, t_hold_s=0.3, max_episode_s=14.0), {}, 1500, 1),
-    "default_full_rand": (dict(n_cycles=2, t_hold_s=0.3, max_episode_s=14.0, randomization=True), {}, 1500, 2),
+    "default_full": (dict(n_cycles=2, t_hold_s=0.3, max_episode_s=30.0), {}, 3000, 1),
+    "default_full_rand": (dict(n_cycles=2, t_hold_s=0.3, max_episode_s=30.0, randomization=True), {}, 3000, 2),
     "thesis_full": (dict(preset="thesis", n_cycles=2, t_hold_s=0.3, max_episode_s=5.0), {}, 800, 3),
     "thesis_fast_rand": (dict(preset="thesis", scene="fast", n_cycles=1, t_hold_s=0.2, max_episode_s=4.0,
                               randomization=True), {}, 600, 4),
-    "default_quasistatic": (dict(scene="quasistatic", n_cycles=2, t_hold_s=0.3, max_episode_s=14.0), {}, 1000, 5),
+    "default_quasistatic": (dict(scene="quasistatic", n_cycles=2, t_hold_s=0.3, max_episode_s=30.0), {}, 2000, 5),
     "default_damage": (dict(T_max_C=102.0, T_damage_C=106.0, max_episode_s=3.0,
                             reward=dict(energy=0.3, shaping=0.5, shaping_thermal=2.0)), {}, 400, 6),
     "default_hot_start": (dict(n_cycles=1, t_hold_s=0.2, max_episode_s=12.0, dt_s=0.03),

@@ -188,7 +188,7 @@ def _snapshot(state):
 
 
 @pytest.mark.parametrize("preset,randomization,n_envs,n_cycles,k_damage",
-                         [("default", False, 3, 2, 2300), ("thesis", True, 4, 4, 250)])
+                         [("default", False, 3, 6, 1800), ("thesis", True, 4, 4, 250)])
 def test_compiled_bookkeeping_matches_numpy_reference(preset, randomization, n_envs, n_cycles, k_damage):
     """Step the vector env; on every step feed the states it visits to the reference and to
     task.advance / observation.observe, and compare with the env's own outputs."""
@@ -207,7 +207,8 @@ def test_compiled_bookkeeping_matches_numpy_reference(preset, randomization, n_e
         phase = ref_book.phase
         grip = (phase == tk.CLOSING) | (phase == tk.HOLDING)
         a = np.where(grip, np.where(prev.T_K < 368.0 + 20 * rng.uniform(size=n_envs), 1.0, -1.0), -1.0)
-        a = np.where(rng.uniform(size=n_envs) < 0.15, rng.uniform(-1.3, 1.3, size=n_envs), a)
+        # random actions while gripping only: the calibrated wire kept warm by them never reopens
+        a = np.where(grip & (rng.uniform(size=n_envs) < 0.15), rng.uniform(-1.3, 1.3, size=n_envs), a)
         if k > k_damage:
             a[0] = 1.0  # up to the damage temperature
         book_in = tk.Book(*(np.array(x, copy=True) for x in venv.book))
