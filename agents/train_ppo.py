@@ -175,6 +175,8 @@ def main(argv=None) -> int:
     total = int(args.total_timesteps or cfg.n_timesteps)
     preset = {"SMAGrip-v0": "default", "SMAGripThesis-v0": "thesis"}[args.env_id]
     env_kwargs = {"preset": preset, **cfg.env_kwargs}
+    # potential-based shaping stays policy-invariant only as gamma phi' - phi with the agent's gamma
+    env_kwargs["reward"] = {"shaping_gamma": cfg.gamma, **dict(env_kwargs.get("reward") or {})}
     if args.randomize:
         env_kwargs["randomization"] = True
     name = args.run_name or f"ppo-{args.env_id.split('-')[0]}-s{args.seed}{'-rand' if args.randomize else ''}"

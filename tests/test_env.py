@@ -564,3 +564,37 @@ def test_bad_arguments_raise_clear_errors(kwargs, match):
         SMAGripEnv(**kwargs)
     with pytest.raises(ValueError, match=match):
         gym.make("sma_grip_env:SMAGrip-v0", **kwargs)
+
+
+def test_discounted_shaping_telescopes_with_shaping_gamma():
+    """Ng et al. (1999): with F = gamma phi' - phi, the discounted sum of the shaping over an
+    episode is gamma^T phi_T - phi_0 whatever the policy (so it cannot change which policy is
+    optimal). Only the shaping is on here; the potential comes from the public wrapper."""
+    from sma_grip_env import system as S
+    from sma_grip_env.envs import task as tk
+
+    g = 0.99
+    env = gym.make("sma_grip_env:SMAGrip-v0", n_cycles=1, t_hold_s=0.2, max_episode_s=6.0,
+                   reward=dict(time=0.0, overheat=0.0, not_held=0.0, damage=0.0, shaping=1.0,
+                               shaping_thermal=1.0, shaping_gamma=g))
+    inner = env.unwrapped
+    rng = np.random.default_rng(3)
+
+    def phi():
+        b, st, task = inner.book, inner.state, inner.task
+        ex = S.fg.tendon_excursion(S.fg.theta_from_q(st.q), task.model.finger)
+        return float(tk.potential(b.phase, b.cycle, ex, st.T_K, task)[0])
+
+    env.reset(seed=0)
+    phi0, total, k = phi(), 0.0, 0
+    while True:
+        a = np.array([1.0 if k < 60 else rng.uniform(-1, 0.2)], dtype=np.float32)
+        _, r, te, tr, _ = env.step(a)
+        total += g**k * r
+        k += 1
+        if te or tr:
+            break
+    assert k > 100
+    assert total == pytest.approx(g**k * phi() - phi0, rel=1e-9, abs=1e-9)
+    with pytest.raises(Exception, match="shaping_gamma"):
+        gym.make("sma_grip_env:SMAGrip-v0", reward=dict(shaping_gamma=1.5))

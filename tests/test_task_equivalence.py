@@ -160,7 +160,7 @@ def reference_advance(book, prev_state, state, joule, task, dt):
     phi1 = reference_potential(new_phase, cycle, ex, T, task)
     reward = -(w.time * dt + w.overheat * dt * np.maximum(T - task.T_max_K, 0.0) / 10.0
                + w.not_held * dt * (holding & ~closed_now) + w.energy * joule)
-    reward = reward + (phi1 - phi0) - (w.damage + w.time * cfg.max_episode_s) * damaged
+    reward = reward + (w.shaping_gamma * phi1 - phi0) - (w.damage + w.time * cfg.max_episode_s) * damaged
     reward = np.where(active, reward, 0.0)
     book = tk.Book(phase=new_phase, t_phase=t_phase, cycle=cycle, t_cycle=t_cycle, close_latency=close_latency,
                    peak_T=peak, t_above=t_above, energy=energy, hold_force=hold_force, hold_time=hold_time,
@@ -194,7 +194,7 @@ def test_compiled_bookkeeping_matches_numpy_reference(preset, randomization, n_e
     task.advance / observation.observe, and compare with the env's own outputs."""
     kw = dict(preset=preset, scene="fast", n_cycles=n_cycles, t_hold_s=0.2, max_episode_s=1e3, T_max_C=100.0,
               T_damage_C=125.0, randomization=randomization,
-              reward=dict(energy=0.2, shaping=0.7, shaping_thermal=1.3, not_held=3.0))
+              reward=dict(energy=0.2, shaping=0.7, shaping_thermal=1.3, not_held=3.0, shaping_gamma=0.997))
     venv = SMAGripVectorEnv(num_envs=n_envs, **kw)
     venv.reset(seed=5)
     task = venv.task

@@ -135,15 +135,20 @@ def random_profile(seed: int = 0, active_s: float = 8.0, grid_s: float = 0.1, i_
 
 
 def standard_profiles(seed: int = 0) -> dict[str, BenchProfile]:
-    """The four standard profiles of the benchmark (all switch times on the 50 ms grid)."""
+    """The four standard profiles of the benchmark (all switch times on the 50 ms grid).
+
+    The durations leave every profile time to complete a grip cycle on both presets: on the
+    calibrated ``default`` (c 462 J/kgK, convection x 0.567, hysteretic flexures) the wire
+    cools slowly and the flexures creep back, so the open threshold is crossed 22 s (1.7 A x 3 s)
+    to 42 s (2 A x 8 s) after the switch-on (reference); the thesis finger opens by 15 s."""
     return {p.name: p for p in (
-        BenchProfile("thesis_2A_8s", CurrentProfile.pulse(2.0, 8.0), 35.0,
+        BenchProfile("thesis_2A_8s", CurrentProfile.pulse(2.0, 8.0), 60.0,
                      "thesis section 4.3.1: 2 A for 8 s, then cooling"),
-        BenchProfile("experiment_1.7A_3s", CurrentProfile.pulse(1.7, 3.0), 20.0,
+        BenchProfile("experiment_1.7A_3s", CurrentProfile.pulse(1.7, 3.0), 35.0,
                      "thesis chapter 5 experiment: 1.7 A for 3 s, then cooling"),
-        BenchProfile("pwm_3A_5Hz", pwm_profile(3.0, 0.2, 0.5, 6.0), 30.0,
+        BenchProfile("pwm_3A_5Hz", pwm_profile(3.0, 0.2, 0.5, 6.0), 60.0,
                      "PWM: 3 A, 100 ms on / 100 ms off for 6 s, then cooling"),
-        BenchProfile(f"random_seed{seed}", random_profile(seed), 30.0,
+        BenchProfile(f"random_seed{seed}", random_profile(seed), 60.0,
                      f"seeded random piecewise-constant (seed {seed}): 0.1-1 s segments of 1-3 A "
                      "(20 % zero) for 8 s, then cooling"),
     )}
@@ -323,6 +328,32 @@ def time_runs(jobs: Sequence[tuple[S.Model, np.ndarray, float]], rounds: int = 5
     return best
 
 
+def cost_repeats(jobs: dict[str, Sequence[tuple[S.Model, np.ndarray, float]]], rounds: int = 15,
+                 seed: int = 0) -> dict[str, np.ndarray]:
+    """Repeated, paired cost measurement (timeit-style) of whole methods.
+
+    ``jobs[label]`` is a list of (model, currents, dt) kernel runs (one per profile). Every round
+    times every method once on all of its runs (each run once: the runs are 10-100 ms, far above
+    the timer resolution), visiting the methods in a new random order, so a change of load on a
+    shared machine hits all methods of a round alike. Returns ``{label: array (rounds,)}`` of the
+    total wall time of the method in each round; best-of-N is ``min``, the spread the distribution
+    over the rounds, and ``a[k] / b[k]`` the paired cost ratio of two methods in round k.
+    """
+    rng = np.random.default_rng(seed)
+    labels = list(jobs)
+    out = {lab: np.empty(rounds) for lab in labels}
+    for r in range(rounds):
+        for j in rng.permutation(len(labels)):
+            lab = labels[j]
+            t = 0.0
+            for model, cur, dt in jobs[lab]:
+                t0 = time.perf_counter()
+                run_kernel(model, cur, dt)
+                t += time.perf_counter() - t0
+            out[lab][r] = t
+    return out
+
+
 def reference_run(preset: Preset, bp: BenchProfile, dt_eval_s: float = REF_DT_S, rtol: float = REF_RTOL,
                   atol: float = REF_ATOL) -> Trajectory:
     """The reference mode of the full model (solve_ivp LSODA) sampled every ``dt_eval_s``."""
@@ -465,11 +496,15 @@ def _h_ms(dt_s: float, scene: S.Scene) -> float:
 
 def run(presets: Sequence[str | Preset] = PRESETS, quick: bool = False, dts_s: Sequence[float] | None = None,
         seed: int = 0, profiles: Sequence[str] | None = None, method_labels: Sequence[str] | None = None,
-        log: Callable[[str], None] | None = print, timing_rounds: int | None = None) -> tuple[list[Row], dict]:
+        log: Callable[[str], None] | None = print, timing_rounds: int | None = None,
+        cost_rounds: int | None = None) -> tuple[list[Row], dict]:
     """Run the benchmark; returns (rows, references) with references[(preset, profile)] the
-    reference Trajectory (computed once per preset and profile). Wall times: the minimum over
+    reference Trajectory (computed once per preset and profile) and references[("cost", preset)]
+    the repeated cost measurement at the env's dt (:func:`cost_repeats`, ``cost_rounds`` rounds,
+    every method on all profiles; 0 skips it). Wall times of the rows: the minimum over
     ``timing_rounds`` interleaved rounds (:func:`time_runs`)."""
     timing_rounds = timing_rounds or (2 if quick else 3)
+    cost_rounds = (3 if quick else 15) if cost_rounds is None else cost_rounds
     log = log or (lambda s: None)
     dts_s = tuple(dts_s or (QUICK_DTS_S if quick else DTS_S))
     if any(abs(dt / REF_DT_S - round(dt / REF_DT_S)) > 1e-9 for dt in dts_s):
@@ -512,6 +547,14 @@ def run(presets: Sequence[str | Preset] = PRESETS, quick: bool = False, dts_s: S
                                 metrics=grip_cycle(traj, bp, closed_m, open_m) if stable else {},
                                 ref_metrics=ref_m))
             log(f"[{pre.name}] {bp.name}: {len(models) * len(dts_s)} fixed-step runs done")
+        if cost_rounds and any(abs(dt - DEFAULT_DT_S) < 1e-12 for dt in dts_s):
+            t0 = time.perf_counter()
+            jobs = {lab: [(mdl, step_currents(bp.profile, DEFAULT_DT_S, bp.duration_s), DEFAULT_DT_S)
+                          for bp in profs.values()] for lab, mdl in models.items()}
+            sim_s = sum(math.floor(bp.duration_s / DEFAULT_DT_S + 1e-9) * DEFAULT_DT_S for bp in profs.values())
+            refs[("cost", pre.name)] = {lab: w / sim_s for lab, w in cost_repeats(jobs, cost_rounds).items()}
+            log(f"[{pre.name}] cost at dt {DEFAULT_DT_S * 1e3:g} ms: {cost_rounds} paired rounds of "
+                f"{len(jobs)} methods in {time.perf_counter() - t0:.0f} s")
     return rows, refs
 
 
@@ -532,9 +575,14 @@ SUMMARY_ERRORS = ("err_T_K", "err_theta_deg", "err_F_N", "err_close_latency_s", 
                   "err_cycle_time_s", "err_cycle_rel")
 
 
-def summarize(rows: Iterable[Row]) -> list[dict]:
+def summarize(rows: Iterable[Row], costs: dict | None = None) -> list[dict]:
     """Aggregate over profiles per (preset, method, dt): max of each error, total wall time over
-    total simulated time."""
+    total simulated time.
+
+    ``costs[preset][method]``: per-round wall time per simulated second at the env's dt
+    (:func:`cost_repeats`); where given, the entry at that dt takes its best-of-N as
+    ``wall_per_sim_s`` and records the spread (median, max over the rounds) and the paired
+    ratio to ``full`` (median, 10th and 90th percentile, share of rounds it was cheaper)."""
     groups: dict = {}
     for r in rows:
         groups.setdefault((r.preset, r.method, r.dt_ms), []).append(r)
@@ -549,22 +597,54 @@ def summarize(rows: Iterable[Row]) -> list[dict]:
         for k in SUMMARY_ERRORS:
             vals = [f[k] for f in flats if not math.isnan(f[k])]
             d[k] = max(vals) if vals else math.nan
+        c = (costs or {}).get(preset, {})
+        if method in c and abs(dt_ms - DEFAULT_DT_S * 1e3) < 1e-9:
+            w = np.asarray(c[method])
+            d["wall_per_sim_s"] = float(np.min(w))
+            d["steps_per_s"] = 1.0 / (DEFAULT_DT_S * d["wall_per_sim_s"])
+            d["cost_rounds"] = int(w.size)
+            d["wall_median_per_sim_s"] = float(np.median(w))
+            d["wall_max_per_sim_s"] = float(np.max(w))
+            d["_cost_rounds"] = w
+            if DEFAULT_METHOD in c:
+                ratio = w / np.asarray(c[DEFAULT_METHOD])
+                d["ratio_vs_full_median"] = float(np.median(ratio))
+                d["ratio_vs_full_p10"] = float(np.percentile(ratio, 10))
+                d["ratio_vs_full_p90"] = float(np.percentile(ratio, 90))
+                d["share_cheaper_than_full"] = float(np.mean(ratio < 1.0))
         out.append(d)
     mark_pareto(out)
     return out
 
 
-def _dominates(a: dict, b: dict, keys: Sequence[str], tol: float) -> bool:
-    """a dominates b: no worse in cost (within the relative timing tolerance ``tol``) and in every
-    error of ``keys``, strictly better in at least one error or clearly cheaper."""
+def _cost_order(a: dict, b: dict, tol: float) -> tuple[bool, bool]:
+    """(a no dearer than b, a clearly cheaper than b).
+
+    With repeated paired timings of both (``_cost_rounds``, :func:`cost_repeats`) the decision
+    uses the per-round ratios r_k = a_k / b_k: a is no dearer when the median ratio is <= 1
+    within the ratio's own noise (half its 10-90 % spread), and clearly cheaper when it was
+    cheaper in at least 90 % of the rounds (r_k < 1). Otherwise the best-of-N costs with the
+    relative tolerance ``tol``."""
+    ra, rb = a.get("_cost_rounds"), b.get("_cost_rounds")
+    if ra is not None and rb is not None and len(ra) == len(rb) and len(ra) >= 5:
+        r = np.asarray(ra) / np.asarray(rb)
+        half = 0.5 * (np.percentile(r, 90) - np.percentile(r, 10))
+        return bool(np.median(r) <= 1 + half), bool(np.mean(r < 1.0) >= 0.9)
     ca, cb = a["wall_per_sim_s"], b["wall_per_sim_s"]
-    if ca > cb * (1 + tol):
+    return ca <= cb * (1 + tol), ca < cb * (1 - tol)
+
+
+def _dominates(a: dict, b: dict, keys: Sequence[str], tol: float) -> bool:
+    """a dominates b: no dearer (:func:`_cost_order`) and no worse in every error of ``keys``,
+    and strictly better in at least one error or clearly cheaper."""
+    no_dearer, cheaper = _cost_order(a, b, tol)
+    if not no_dearer:
         return False
     ea = [a[k] for k in keys]
     eb = [b[k] for k in keys]
     if any(x > y for x, y in zip(ea, eb)):
         return False
-    return any(x < y for x, y in zip(ea, eb)) or ca < cb * (1 - tol)
+    return any(x < y for x, y in zip(ea, eb)) or cheaper
 
 
 def pareto_mask(points: Sequence[dict], keys: Sequence[str], tol: float = 0.0) -> list[bool]:
@@ -621,12 +701,12 @@ def write_csv(dicts: Sequence[dict], path: str | Path) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     keys: list[str] = []
     for d in dicts:
-        keys += [k for k in d if k not in keys]
+        keys += [k for k in d if k not in keys and not k.startswith("_")]
     with open(path, "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=keys)
         w.writeheader()
         for d in dicts:
-            w.writerow({k: _fmt(d.get(k, "")) for k in keys})
+            w.writerow({k: _fmt(d.get(k, "")) for k in keys})  # (private "_" keys are not written)
 
 
 def _sci(v: float, digits: int = 2) -> str:
@@ -724,6 +804,45 @@ def markdown_pareto(summary: Sequence[dict], preset: str, dt_ms: float = DEFAULT
         lines.append(f"| {name} | {1e3 * s['wall_per_sim_s']:.3g} | {_sci(s['err_theta_deg'])} | {_sci(s['err_T_K'])} | "
                      f"{_sci(s['err_cycle_time_s'])} |")
     return "\n".join(lines)
+
+
+def markdown_costs(summary: Sequence[dict], preset: str, dt_ms: float = DEFAULT_DT_S * 1e3) -> str:
+    """Repeated paired cost measurement at one dt: best-of-N, median and max over the rounds,
+    the paired ratio to ``full`` and the errors (cheapest first)."""
+    pts = sorted((s for s in summary if s["preset"] == preset and abs(s["dt_ms"] - dt_ms) < 1e-9
+                  and s.get("cost_rounds")), key=lambda s: s["wall_per_sim_s"])
+    if not pts:
+        return "(no repeated cost measurement)"
+    n = int(pts[0]["cost_rounds"])
+    lines = [f"| method | best of {n} ms / sim s | median | max | ratio to full: median [10 %, 90 %] | "
+             "rounds cheaper than full | max dθ deg | max dT K | cycle err s | Pareto |",
+             "|---|---:|---:|---:|---|---:|---:|---:|---:|:---:|"]
+    for s in pts:
+        name = f"**{s['method']}**" if s["method"] == DEFAULT_METHOD else s["method"]
+        par = ("θ+all" if s.get("pareto_all") else "θ") if s.get("pareto_theta") else ("all" if s.get("pareto_all")
+                                                                                      else "")
+        rat = ("—" if s["method"] == DEFAULT_METHOD or "ratio_vs_full_median" not in s else
+               f"{s['ratio_vs_full_median']:.3f} [{s['ratio_vs_full_p10']:.3f}, {s['ratio_vs_full_p90']:.3f}]")
+        share = ("—" if s["method"] == DEFAULT_METHOD or "share_cheaper_than_full" not in s else
+                 f"{100 * s['share_cheaper_than_full']:.0f} %")
+        lines.append(f"| {name} | {1e3 * s['wall_per_sim_s']:.4g} | {1e3 * s['wall_median_per_sim_s']:.4g} | "
+                     f"{1e3 * s['wall_max_per_sim_s']:.4g} | {rat} | {share} | {_sci(s['err_theta_deg'])} | "
+                     f"{_sci(s['err_T_K'])} | {_sci(s['err_cycle_time_s'])} | {par} |")
+    return "\n".join(lines)
+
+
+def dominators(summary: Sequence[dict], preset: str, method: str = DEFAULT_METHOD,
+               dt_ms: float = DEFAULT_DT_S * 1e3) -> dict[str, list[str]]:
+    """The methods that dominate ``method`` at one dt, for the angle error alone and for all errors."""
+    pts = [s for s in summary if s["preset"] == preset and abs(s["dt_ms"] - dt_ms) < 1e-9]
+    me = next((s for s in pts if s["method"] == method), None)
+    out = {"theta": [], "all": []}
+    if me is None:
+        return out
+    for name, keys in (("theta", ("err_theta_deg",)),
+                       ("all", ("err_T_K", "err_theta_deg", "err_F_N", "err_cycle_time_s"))):
+        out[name] = [q["method"] for q in pts if q is not me and q["stable"] and _dominates(q, me, keys, 0.0)]
+    return out
 
 
 def plot_work_precision(summary: Sequence[dict], path: str | Path, presets: Sequence[str] | None = None) -> None:
@@ -834,6 +953,11 @@ def report(rows: Sequence[Row], summary: Sequence[dict], floors: dict | None = N
                        f"{_sci(e['err_cycle_time_s'])} |")
         out.append("")
     for p in presets:
+        dom = dominators(summary, p)
+        out += [f"## Cost at dt 20 ms: paired repeats, preset `{p}`", "", markdown_costs(summary, p), "",
+                f"`full` dominated on θ by: {', '.join(dom['theta']) or 'none'}; on all errors by: "
+                f"{', '.join(dom['all']) or 'none'}", ""]
+    for p in presets:
         out += [f"## Pareto front at dt 20 ms (cost vs max dθ), preset `{p}`", "", markdown_pareto(summary, p), ""]
     for p in presets:
         out += [f"## All methods, preset `{p}`", "", markdown_summary(summary, p), ""]
@@ -863,6 +987,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--presets", default=",".join(PRESETS), help="comma-separated presets (default: thesis,default)")
     ap.add_argument("--seed", type=int, default=0, help="seed of the random profile")
     ap.add_argument("--out", default="runs/bench", help="output directory")
+    ap.add_argument("--cost-rounds", type=int, default=None,
+                    help="paired timing rounds of every method at the env's dt 20 ms (default 15, --quick 3; 0: off)")
     ap.add_argument("--no-plot", action="store_true")
     ap.add_argument("--no-floor", action="store_true", help="skip the reference error-floor check")
     ap.add_argument("--replot", action="store_true", help="only redraw the plots from OUT/accuracy_summary.csv")
@@ -876,8 +1002,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"wrote {out / 'work_precision.png'}, {out / 'pareto_dt20ms.png'}")
         return 0
     t0 = time.perf_counter()
-    rows, _ = run(presets, quick=args.quick, seed=args.seed)
-    summary = summarize(rows)
+    rows, refs = run(presets, quick=args.quick, seed=args.seed, cost_rounds=args.cost_rounds)
+    summary = summarize(rows, {k[1]: v for k, v in refs.items() if k[0] == "cost"})
     floors = None
     if not (args.quick or args.no_floor):
         bp = standard_profiles(args.seed)["experiment_1.7A_3s"]

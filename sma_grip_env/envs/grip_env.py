@@ -57,9 +57,12 @@ class SMAGripEnv(gym.Env):
 
     Per step (all rates times ``dt``): ``-time`` while the episode runs;
     ``-overheat * (T - T_max)/10 K``; ``-not_held`` while holding with the finger below the
-    hold threshold; ``-energy * i^2 R dt``; plus potential-based shaping ``phi' - phi``
-    (:func:`~sma_grip_env.envs.task.potential`: heating and closing while gripping,
-    cooling and opening while releasing, and completing cycles raise phi);
+    hold threshold; ``-energy * i^2 R dt``; plus potential-based shaping
+    ``shaping_gamma * phi' - phi`` (:func:`~sma_grip_env.envs.task.potential`: heating and
+    closing while gripping, cooling and opening while releasing, and completing cycles raise
+    phi; set ``reward=dict(shaping_gamma=...)`` to the agent's discount factor, which keeps
+    the optimal policy unchanged (Ng et al. 1999) — the default 1.0 pays an agent with
+    gamma < 1 about (1 - gamma) phi per step for staying in high-phi states);
     ``-(damage + time * max_episode_s)`` once if the damage temperature is exceeded (it ends
     the episode; charging the whole time budget means that ending early never pays). Weights: ``reward=dict(...)``
     (:class:`~sma_grip_env.envs.task.RewardWeights`). The constraint signal is separate:
@@ -86,16 +89,22 @@ class SMAGripEnv(gym.Env):
 
     ``gymnasium.make("sma_grip_env:SMAGrip-v0", preset="default", scene="full", dt_s=0.02,
     I_max_A=2.5, T_max_C=None, T_damage_C=None, t_hold_s=1.0, n_cycles=3,
-    closed_fraction=0.9, hold_fraction=0.8, open_fraction=0.5, max_episode_s=120.0,
+    closed_fraction=0.9, hold_fraction=0.8, open_fraction=0.5, stroke_reference_s=5.0,
+    max_episode_s=120.0,
     reward={...}, randomization={...} or True, render_mode=None)`` — see
     :class:`~sma_grip_env.envs.task.TaskConfig`. ``preset`` is a preset name or a YAML
-    path. Thresholds are fractions of the stroke between the cold and the fully austenitic
-    static equilibria, so they are reachable for every preset and randomization.
+    path. Thresholds are fractions of the stroke from the cold static equilibrium to the
+    excursion reached with the wire held austenitic for ``stroke_reference_s`` (5 s; the
+    austenitic equilibrium for elastic flexures — the calibrated hysteretic flexures only
+    creep toward theirs), so they are reachable for every preset and randomization.
 
     ## References
 
     A. Tangestanian, "Design of a shape memory alloy coil actuated robotic finger with
     compliant joint antagonists", MASc thesis, York University, 2022.
+
+    A. Y. Ng, D. Harada, S. Russell, "Policy invariance under reward transformations: theory
+    and application to reward shaping", ICML 1999.
 
     ## Version History
 

@@ -98,7 +98,7 @@ def _unpack(P, Pe):
     t = P_TASK
     tkk = tk.TaskK(P[t], P[t + 1], P[t + 2], P[t + 3], P[t + 4], P[t + 5], P[t + 6], P[t + 7], P[t + 8], P[t + 9],
                    P[t + 10], P[t + 11], P[t + 12], P[t + 13], P[t + 14], P[t + 15], P[t + 16], P[t + 17],
-                   P[t + 18], P[t + 19])
+                   P[t + 18], P[t + 19], P[t + 20])
     th = thermal.ThermalK(Pe[:, 0], Pe[:, 1], Pe[:, 2], Pe[:, 3], Pe[:, 4], Pe[:, 5], Pe[:, 6], Pe[:, 7], Pe[:, 8],
                           Pe[:, 9], Pe[:, 10], int(Pe[0, 11]), int(Pe[0, 12]))
     kin = thermal.KineticsK(Pe[:, 13], Pe[:, 14], Pe[:, 15], Pe[:, 16])

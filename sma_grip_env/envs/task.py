@@ -44,6 +44,17 @@ class RewardWeights:
     shaping_thermal: float = 1.0  # potential-based shaping on wire temperature toward Af (0 = off)
     damage: float = 10.0       # one-off penalty when the damage temperature ends the episode,
                                # on top of time * max_episode_s (so that ending early never pays)
+    shaping_gamma: float = 1.0  # the shaping term is shaping_gamma * phi' - phi: set it to the
+                               # agent's discount (Ng et al. 1999); with phi' - phi and gamma < 1
+                               # the agent is paid (1 - gamma) phi per step for lingering in high-phi states
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v)):
+                raise ParameterError(f"reward.{f.name}: must be a finite number, got {v!r}")
+        if not 0.0 < self.shaping_gamma <= 1.0:
+            raise ParameterError(f"reward.shaping_gamma: must be in (0, 1], got {self.shaping_gamma!r}")
 
 
 @dataclass(frozen=True)
@@ -253,6 +264,7 @@ class TaskK(NamedTuple):
     w_shaping: float
     w_shaping_thermal: float
     w_damage: float
+    w_shaping_gamma: float
 
 
 def task_k(task: Task, dt: float | None = None) -> TaskK:
@@ -261,7 +273,7 @@ def task_k(task: Task, dt: float | None = None) -> TaskK:
         task.excursion_open_m, task.closed_m, task.hold_m, task.open_m, task.T_max_K, task.T_damage_K,
         task.warm_from_K, task.warm_to_K, cfg.t_hold_s, cfg.n_cycles, cfg.max_episode_s,
         cfg.dt_s if dt is None else dt, cfg.I_max_A, w.time, w.overheat, w.not_held, w.energy, w.shaping,
-        w.shaping_thermal, w.damage)))
+        w.shaping_thermal, w.damage, w.shaping_gamma)))
 
 
 def new_book(B: int, T_K) -> Book:
@@ -386,7 +398,7 @@ def advance_1(tkk, bf, bi, ex_prev, T_prev, ex, F, T, joule, out):
                + tkk.w_overheat * dt * max(T - tkk.T_max_K, 0.0) / 10.0
                + tkk.w_not_held * dt * (1.0 if holding and not closed_now else 0.0)
                + tkk.w_energy * joule)
-    reward = reward + (phi1 - phi0) - (tkk.w_damage + tkk.w_time * tkk.max_episode_s) * (1.0 if damaged else 0.0)
+    reward = reward + (tkk.w_shaping_gamma * phi1 - phi0) - (tkk.w_damage + tkk.w_time * tkk.max_episode_s) * (1.0 if damaged else 0.0)
     if not active:
         reward = 0.0
 
