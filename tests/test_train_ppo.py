@@ -1,0 +1,80 @@
+"""agents/train_ppo.py: config loading and validation, and a smoke training run through
+the same script that writes the documented run folder."""
+
+from __future__ import annotations
+
+import csv
+import importlib.util
+import sys
+from pathlib import Path
+
+import pytest
+import yaml
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _load_script():
+    spec = importlib.util.spec_from_file_location("train_ppo", ROOT / "agents" / "train_ppo.py")
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules["train_ppo"] = mod
+    spec.loader.exec_module(mod)
+    return mod
+
+
+tp = _load_script()
+
+
+@pytest.mark.parametrize("env_id", ["SMAGrip-v0", "SMAGripThesis-v0"])
+def test_shipped_config_loads_with_floats(env_id):
+    cfg = tp.load_config(str(ROOT / "configs" / "ppo.yaml"), env_id)
+    assert isinstance(cfg.n_timesteps, float) and isinstance(cfg.learning_rate, float)  # !!float exponents
+    assert cfg.n_envs >= 1 and 0 < cfg.gamma <= 1
+
+
+@pytest.mark.parametrize("entry,needle", [
+    ({"n_envs": 2, "n_timesteps": 10, "bogus": 1}, "unknown key"),
+    ({"n_envs": 0, "n_timesteps": 10}, "positive"),
+    ({"n_envs": 2, "n_timesteps": 10, "gamma": 1.5}, "gamma"),
+    ({"n_envs": 2, "n_timesteps": 10, "policy_kwargs": {"activation_fn": "sigmoid"}}, "activation_fn"),
+    ({"n_envs": 2, "n_timesteps": 10, "learning_rate_schedule": "cosine"}, "learning_rate_schedule"),
+])
+def test_bad_config_is_rejected(tmp_path, entry, needle):
+    path = tmp_path / "ppo.yaml"
+    path.write_text(yaml.safe_dump({"SMAGrip-v0": entry}))
+    with pytest.raises(ValueError, match=needle):
+        tp.load_config(str(path), "SMAGrip-v0")
+    with pytest.raises(ValueError, match="no entry"):
+        tp.load_config(str(path), "SMAGripThesis-v0")
+
+
+def test_smoke_training_writes_the_run_folder(tmp_path):
+    cfg = {"SMAGrip-v0": {
+        "n_envs": 4, "n_timesteps": 1024, "n_steps": 128, "batch_size": 256, "n_epochs": 1, "gamma": 0.99,
+        "policy_kwargs": {"net_arch": [16], "activation_fn": "tanh", "log_std_init": -1.0},
+        "env_kwargs": {"n_cycles": 1, "max_episode_s": 8.0}}}
+    path = tmp_path / "ppo.yaml"
+    path.write_text(yaml.safe_dump(cfg))
+    rc = tp.main(["--config", str(path), "--runs-dir", str(tmp_path / "runs"), "--run-name", "smoke",
+                  "--eval-every", "512", "--eval-episodes", "2", "--checkpoint-every", "512", "--no-progress"])
+    assert rc == 0
+    run = tmp_path / "runs" / "smoke"
+    for f in ("model.zip", "vecnormalize.pkl", "config.yaml", "evaluations.csv", "progress.csv", "learning_curve.png"):
+        assert (run / f).is_file() and (run / f).stat().st_size > 0, f
+    assert list((run / "checkpoints").glob("ppo_*_steps.zip"))
+    resolved = yaml.safe_load((run / "config.yaml").read_text())
+    # the resolved config: arguments, hyperparameters, env kwargs (with the derived shaping
+    # discount = the agent's gamma), the wall time
+    assert resolved["hyperparameters"]["n_envs"] == 4 and resolved["total_timesteps"] == 1024
+    assert resolved["env_kwargs"]["reward"]["shaping_gamma"] == 0.99
+    assert resolved["env_kwargs"]["n_cycles"] == 1 and resolved["wall_time_s"] > 0
+    rows = list(csv.DictReader((run / "evaluations.csv").open()))
+    assert [int(r["timesteps"]) for r in rows][:2] == [512, 1024]
+    assert {"cycle_time_s_mean", "overheat_episodes", "success_rate"} <= set(rows[0])
+    # the run folder is what `sma-grip evaluate --controller ppo --policy` loads
+    from sma_grip_env import evaluation as ev
+    from sma_grip_env.controllers.ppo import PPOController
+
+    ctrl = PPOController(str(run))
+    r = ev.run_episodes(ctrl, episodes=1, seed=0, env_kwargs=ev.env_kwargs_for("default", n_cycles=1, max_episode_s=4.0))
+    assert len(r.episodes) == 1
