@@ -3,7 +3,8 @@
 Run from the repository root: ``python scripts/record_env_reference.py`` writes
 ``tests/data/env_reference.npz``. It was run on the code before the task bookkeeping and
 the observation moved into compiled code (commit 554f043; re-recorded at 22d116e, the numpy
-bookkeeping with the calibrated default preset), so the test checks that the
+bookkeeping with the calibrated default preset, its shaping potential patched to today's
+(warmth 1 at As, clipped at 1)), so the test checks that the
 compiled env reproduces those trajectories (observations, rewards, termination, infos).
 
 Each scenario steps the env with recorded actions: a mix of uniform random actions,

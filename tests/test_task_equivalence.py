@@ -103,7 +103,7 @@ def test_reference_data_covers_the_task_paths():
 def reference_potential(phase, cycle, excursion_m, T_K, task):
     w = task.config.reward
     p = np.clip((excursion_m - task.excursion_open_m) / (task.closed_m - task.excursion_open_m), -0.5, 1.5)
-    warm = np.clip((T_K - task.warm_from_K) / (task.warm_to_K - task.warm_from_K), 0.0, 1.5)
+    warm = np.clip((T_K - task.warm_from_K) / (task.warm_to_K - task.warm_from_K), 0.0, 1.0)
     u = w.shaping * p + w.shaping_thermal * warm
     C = 2.0 * (w.shaping + w.shaping_thermal)
     base = C * cycle

@@ -558,6 +558,47 @@ def run(presets: Sequence[str | Preset] = PRESETS, quick: bool = False, dts_s: S
     return rows, refs
 
 
+def cost_duel(preset: str | Preset, a: str = "no_coriolis", b: str = DEFAULT_METHOD, dt_s: float = DEFAULT_DT_S,
+              rounds: int = 41, seed: int = 0, n_boot: int = 2000) -> dict:
+    """Paired timing of two methods on all standard profiles (:func:`cost_repeats` with only
+    these two, so each round is short and both see the same load): best-of-N and median cost
+    of each, the per-round ratio a/b (median, 10/90 % percentiles, share of rounds a was
+    cheaper) and a bootstrap 95 % interval of the median ratio."""
+    pre = load_preset(preset)
+    ms = {m.label: m for m in methods()}
+    models = {lab: S.build_model(pre.params, ms[lab].scene) for lab in (a, b)}
+    for mdl in models.values():
+        run_kernel(mdl, np.full(3, 1.0), 0.01)
+    profs = standard_profiles(seed).values()
+    jobs = {lab: [(mdl, step_currents(bp.profile, dt_s, bp.duration_s), dt_s) for bp in profs]
+            for lab, mdl in models.items()}
+    sim_s = sum(math.floor(bp.duration_s / dt_s + 1e-9) * dt_s for bp in profs)
+    w = cost_repeats(jobs, rounds, seed)
+    r = w[a] / w[b]
+    rng = np.random.default_rng(seed)
+    boot = np.median(r[rng.integers(0, r.size, (n_boot, r.size))], axis=1)
+    return {"preset": pre.name, "a": a, "b": b, "dt_ms": dt_s * 1e3, "rounds": rounds,
+            "a_best_ms_per_sim_s": 1e3 * float(w[a].min() / sim_s), "a_median_ms_per_sim_s": 1e3 * float(np.median(w[a]) / sim_s),
+            "b_best_ms_per_sim_s": 1e3 * float(w[b].min() / sim_s), "b_median_ms_per_sim_s": 1e3 * float(np.median(w[b]) / sim_s),
+            "ratio_best": float(w[a].min() / w[b].min()), "ratio_median": float(np.median(r)),
+            "ratio_p10": float(np.percentile(r, 10)), "ratio_p90": float(np.percentile(r, 90)),
+            "ratio_median_ci95_lo": float(np.percentile(boot, 2.5)), "ratio_median_ci95_hi": float(np.percentile(boot, 97.5)),
+            "share_a_cheaper": float(np.mean(r < 1.0))}
+
+
+def markdown_duels(duels: Sequence[dict]) -> str:
+    lines = ["| preset | a / b | rounds | a best / median ms per sim s | b best / median | ratio a/b: best-of-N | "
+             "paired median [10 %, 90 %] | 95 % CI of the median | rounds a cheaper |",
+             "|---|---|---:|---|---|---:|---|---|---:|"]
+    for d in duels:
+        lines.append(f"| {d['preset']} | {d['a']} / {d['b']} | {d['rounds']} | {d['a_best_ms_per_sim_s']:.4g} / "
+                     f"{d['a_median_ms_per_sim_s']:.4g} | {d['b_best_ms_per_sim_s']:.4g} / {d['b_median_ms_per_sim_s']:.4g} | "
+                     f"{d['ratio_best']:.3f} | {d['ratio_median']:.3f} [{d['ratio_p10']:.3f}, {d['ratio_p90']:.3f}] | "
+                     f"[{d['ratio_median_ci95_lo']:.3f}, {d['ratio_median_ci95_hi']:.3f}] | "
+                     f"{100 * d['share_a_cheaper']:.0f} % |")
+    return "\n".join(lines)
+
+
 def reference_floor(preset: str | Preset, bp: BenchProfile, rtol: float = 1e-12, atol: float = 1e-12) -> dict:
     """How far the reference itself is from a tighter solve (its error floor)."""
     pre = load_preset(preset)
@@ -989,6 +1030,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--out", default="runs/bench", help="output directory")
     ap.add_argument("--cost-rounds", type=int, default=None,
                     help="paired timing rounds of every method at the env's dt 20 ms (default 15, --quick 3; 0: off)")
+    ap.add_argument("--duel-rounds", type=int, default=41,
+                    help="paired rounds of the no_coriolis vs full cost duel (0: off; off with --quick)")
+    ap.add_argument("--duel-only", action="store_true",
+                    help="only run the no_coriolis vs full cost duel: OUT/cost_duel.csv, OUT/cost_duel.md")
     ap.add_argument("--no-plot", action="store_true")
     ap.add_argument("--no-floor", action="store_true", help="skip the reference error-floor check")
     ap.add_argument("--replot", action="store_true", help="only redraw the plots from OUT/accuracy_summary.csv")
@@ -1002,6 +1047,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"wrote {out / 'work_precision.png'}, {out / 'pareto_dt20ms.png'}")
         return 0
     t0 = time.perf_counter()
+    duels = []
+    if args.duel_only or (args.duel_rounds and not args.quick):
+        duels = [cost_duel(p, rounds=args.duel_rounds, seed=args.seed) for p in presets]
+        write_csv(duels, out / "cost_duel.csv")
+        (out / "cost_duel.md").write_text("# Cost duel: no_coriolis vs full at dt 20 ms (paired rounds)\n\n"
+                                          + markdown_duels(duels) + "\n")
+        print(markdown_duels(duels))
+        if args.duel_only:
+            return 0
     rows, refs = run(presets, quick=args.quick, seed=args.seed, cost_rounds=args.cost_rounds)
     summary = summarize(rows, {k[1]: v for k, v in refs.items() if k[0] == "cost"})
     floors = None
@@ -1014,6 +1068,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         plot_work_precision(summary, out / "work_precision.png")
         plot_pareto(summary, out / "pareto_dt20ms.png")
     text = report(rows, summary, floors, standard_profiles(args.seed))
+    if duels:
+        text += "\n## Cost duel: no_coriolis vs full at dt 20 ms (paired rounds)\n\n" + markdown_duels(duels) + "\n"
     (out / "accuracy.md").write_text(text + "\n")
     print(markdown_targets(check_targets(summary)))
     print(f"wrote {out / 'accuracy.csv'}, {out / 'accuracy_summary.csv'}, {out / 'accuracy.md'}"

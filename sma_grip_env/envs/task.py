@@ -41,7 +41,7 @@ class RewardWeights:
     not_held: float = 2.0      # -not_held per second while holding but not closed
     energy: float = 0.0        # -energy per joule of Joule heat
     shaping: float = 1.0       # potential-based shaping on closure progress (0 = off)
-    shaping_thermal: float = 1.0  # potential-based shaping on wire temperature toward Af (0 = off)
+    shaping_thermal: float = 1.0  # potential-based shaping on wire temperature toward As (0 = off)
     damage: float = 10.0       # one-off penalty when the damage temperature ends the episode,
                                # on top of time * max_episode_s (so that ending early never pays)
     shaping_gamma: float = 1.0  # the shaping term is shaping_gamma * phi' - phi: set it to the
@@ -143,7 +143,7 @@ class Task(NamedTuple):
     T_max_K: float
     T_damage_K: float
     warm_from_K: float          # shaping: the wire is "cold" (0) at this temperature ...
-    warm_to_K: float            # ... and "warm" (1) at this one (nominal T_amb and Af)
+    warm_to_K: float            # ... and "warm" (1) at this one (nominal T_amb and As)
 
 
 def compile_task(config: TaskConfig, preset: Preset | None = None, limits_from: "Task | None" = None) -> Task:
@@ -170,7 +170,7 @@ def compile_task(config: TaskConfig, preset: Preset | None = None, limits_from: 
     kin = pre.params.kinetics
     T_max = kin.Af_K + 30.0 if config.T_max_C is None else config.T_max_C + KELVIN_OFFSET
     T_dmg = T_max + 100.0 if config.T_damage_C is None else config.T_damage_C + KELVIN_OFFSET
-    warm = (pre.params.thermal.T_amb_K, kin.Af_K)
+    warm = (pre.params.thermal.T_amb_K, kin.As_K)
     if limits_from is not None:
         T_max, T_dmg = limits_from.T_max_K, limits_from.T_damage_K
         warm = (limits_from.warm_from_K, limits_from.warm_to_K)
@@ -307,7 +307,7 @@ def progress_1(excursion_m, tkk):
 def potential_1(phase, cycle, excursion_m, T_K, tkk):
     """Shaping potential phi of one env (see :func:`potential`)."""
     p = min(max(progress_1(excursion_m, tkk), -0.5), 1.5)
-    warm = min(max((T_K - tkk.warm_from_K) / (tkk.warm_to_K - tkk.warm_from_K), 0.0), 1.5)
+    warm = min(max((T_K - tkk.warm_from_K) / (tkk.warm_to_K - tkk.warm_from_K), 0.0), 1.0)
     u = tkk.w_shaping * p + tkk.w_shaping_thermal * warm
     C = 2.0 * (tkk.w_shaping + tkk.w_shaping_thermal)
     if phase == DONE:
@@ -450,7 +450,10 @@ def potential(phase, cycle, excursion_m, T_K, task: Task):
     """Shaping potential phi, increasing along a good cycle and never dropping at a phase change.
 
     With u = shaping * closure_progress + shaping_thermal * warmth (warmth 0 at the nominal
-    ambient, 1 at the nominal Af) and C = 2 (shaping + shaping_thermal):
+    ambient, 1 at the nominal As and above: the shaping leads the wire to where it starts to
+    transform and says nothing about heating further — the fastest cycles on the calibrated
+    finger stay below Af, a full transformation costs seconds of latent heat on the way back)
+    and C = 2 (shaping + shaping_thermal):
     gripping phi = C k + u; releasing phi = C k + C - u (k = completed cycles); done
     phi = C (n_cycles + 1). Heating and closing while gripping, cooling and opening while
     releasing and completing cycles all raise phi; as phi depends only on the env state,
