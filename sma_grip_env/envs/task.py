@@ -153,7 +153,7 @@ def compile_task(config: TaskConfig, preset: Preset | None = None, limits_from: 
     excursion the finger reaches when the wire is held austenitic (xi = 1) for
     ``stroke_reference_s`` from there. With elastic flexures that is the xi = 1 equilibrium
     (to < 1e-6 of the stroke after 5 s); the calibrated hysteretic flexures creep toward it
-    only logarithmically (76 % after 5 s, 80 % after 30 s on ``default``), so a threshold on
+    only logarithmically (77 % after 5 s, 80 % after 30 s on ``default``), so a threshold on
     the equilibrium would be out of reach.
 
     ``limits_from``: keep that task's T_max and T_damage (a randomized wire is held to the
