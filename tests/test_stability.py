@@ -309,10 +309,27 @@ def test_pareto_mask():
     assert A.pareto_mask(pts, ("e",)) == [True, True, False, False]
 
 
+def test_pareto_with_paired_cost_repeats():
+    """Paired timing rounds: a tie within the ratio's noise is no dearer (so equal cost and a
+    lower error dominates), equal errors need a cost lower in >= 90 % of the rounds."""
+    base = np.array([1.0, 1.2, 0.9, 1.5, 1.1, 1.0, 1.3, 0.95, 1.05, 1.2])
+    a = {"wall_per_sim_s": 1.0, "e": 1.0, "stable": 1, "_cost_rounds": base}
+    tie = {"wall_per_sim_s": 1.0, "e": 1.0, "stable": 1, "_cost_rounds": base * np.array([1.02, 0.98] * 5)}
+    assert A._cost_order(tie, a, 0.0) == (True, False)
+    assert not A._dominates(tie, a, ("e",), 0.0) and not A._dominates(a, tie, ("e",), 0.0)
+    better = dict(tie, e=0.9)
+    assert A._dominates(better, a, ("e",), 0.0)
+    cheap = dict(a, _cost_rounds=base * 0.97)
+    assert A._cost_order(cheap, a, 0.0) == (True, True) and A._dominates(cheap, a, ("e",), 0.0)
+    w = A.cost_repeats({"x": [(S.build_model(THESIS.params, "full"), np.zeros(5), 0.02)]}, rounds=3)
+    assert w["x"].shape == (3,) and np.all(w["x"] > 0)
+
+
 def test_default_scene_accuracy_on_a_short_thesis_run():
     """Smoke run of the accuracy benchmark: thesis preset, 1.7 A for 3 s, 6.5 s; the env's default
     (scene full, dt 20 ms) against the reference: angle < 0.5 deg, T < 0.05 K, cycle-time error
-    < 10 ms (bench accuracy measures 0.028 deg, 9e-8 K, 1.6e-5 s on the 20 s version)."""
+    < 10 ms (bench accuracy measures 0.028 deg, 2.3e-6 K (the reference's floor), 1.6e-5 s on
+    the 35 s version)."""
     bp = A.BenchProfile("short", CurrentProfile.pulse(1.7, 3.0), 6.5, "")
     pre = load_preset("thesis")
     ref = A.reference_run(pre, bp)

@@ -183,7 +183,7 @@ def _full(label: str, **kw) -> S.Scene:
 
 def methods(quick: bool = False) -> list[Method]:
     """Methods of the benchmark. The explicit ones get sub-steps below their stability limit
-    (RK4 ~1.5 ms, Euler ~1.1 ms on both presets: see ``bench stability``)."""
+    (RK4 1.47 / 1.38 ms, Euler 1.06 / 0.81 ms on thesis / default: see ``bench stability``)."""
     ms = [
         Method("full", S.SCENES["full"], "scene", "nothing (env default: ROS2, h <= 5 ms)"),
         Method("full/ros2/h1ms", _full("full/ros2/h1ms", substep_s=1e-3), "integrator"),
