@@ -57,6 +57,14 @@ class Args:
     """show a progress bar"""
     torch_threads: int = 1
     """torch CPU threads (1 is fastest for small MLPs on 2 cores)"""
+    bc_from: str = ""
+    """warm start: behaviour-clone this controller (e.g. "optimal") before PPO ("" = PPO from scratch)"""
+    bc_episodes: int = 16
+    """warm start: demonstration episodes (run in parallel, seeds 20000 + seed ...)"""
+    bc_epochs: int = 300
+    """warm start: passes of the actor-mean regression over the demonstrations"""
+    value_warmup_steps: int = 100_000
+    """warm start: PPO timesteps with the actor frozen, so the critic learns the cloned policy's values first"""
 
 
 ACTIVATIONS = {"tanh": "Tanh", "relu": "ReLU", "elu": "ELU"}
@@ -160,6 +168,54 @@ def evaluate_policy_cycles(model, vecnorm, env_kwargs: dict, n_episodes: int, se
             "cycles": int(len(cycle_times))}
 
 
+def behaviour_clone(model, vecnorm, controller: str, env_kwargs: dict, n_episodes: int, epochs: int, seed: int,
+                    randomize: bool) -> dict[str, float]:
+    """Fit the actor's mean to a controller's actions on its own trajectories (MSE in action
+    space), after updating the observation normalization with the visited observations."""
+    import torch
+
+    from sma_grip_env.controllers import make_controller
+    from sma_grip_env.envs.vector_env import SMAGripVectorEnv
+
+    venv = SMAGripVectorEnv(num_envs=n_episodes, **env_kwargs)
+    obs, _ = venv.reset(seed=seed, options={"randomize": randomize})
+    ctrl = make_controller(controller).reset(venv, n_episodes)
+    done = np.zeros(n_episodes, dtype=bool)
+    O, A = [], []
+    while not done.all():
+        a = np.asarray(ctrl.act(obs), dtype=np.float32).reshape(n_episodes, 1)
+        O.append(obs[~done].copy())
+        A.append(a[~done])
+        obs, _, term, trunc, _ = venv.step(a)
+        done |= term | trunc
+    O, A = np.concatenate(O), np.clip(np.concatenate(A), -1.0, 1.0)
+    if vecnorm is not None:
+        vecnorm.obs_rms.update(O)
+        O = vecnorm.normalize_obs(O)
+    X, Y = torch.as_tensor(O, dtype=torch.float32), torch.as_tensor(A, dtype=torch.float32)
+    policy = model.policy
+    params = [p for n, p in policy.named_parameters() if not n.startswith(("value_net", "mlp_extractor.value_net"))
+              and n != "log_std"]
+    opt = torch.optim.Adam(params, lr=1e-3)
+    gen = torch.Generator().manual_seed(seed)
+    for _ in range(epochs):
+        for idx in torch.randperm(X.shape[0], generator=gen).split(4096):
+            mean = policy.get_distribution(X[idx]).distribution.mean
+            loss = torch.mean((mean - Y[idx]) ** 2)
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+    with torch.no_grad():
+        mse = float(torch.mean((policy.get_distribution(X).distribution.mean - Y) ** 2))
+    return {"samples": int(X.shape[0]), "mse": mse}
+
+
+def set_actor_trainable(model, trainable: bool) -> None:
+    for n, p in model.policy.named_parameters():
+        if not n.startswith(("value_net", "mlp_extractor.value_net")):
+            p.requires_grad_(trainable)
+
+
 def main(argv=None) -> int:
     args = parse_args(argv)
     import torch
@@ -232,7 +288,22 @@ def main(argv=None) -> int:
     evaluator = PeriodicEval()
     callbacks = CallbackList([evaluator, CheckpointCallback(max(args.checkpoint_every // cfg.n_envs, 1),
                                                             str(out / "checkpoints"), name_prefix="ppo")])
-    model.learn(total, callback=callbacks, progress_bar=args.progress)
+    if args.bc_from:
+        evaluator.init_callback(model)
+        bc = behaviour_clone(model, env if cfg.normalize else None, args.bc_from, env_kwargs, args.bc_episodes,
+                             args.bc_epochs, 20_000 + args.seed, args.randomize)
+        resolved["behaviour_cloning"] = {**bc, "seconds": round(time.time() - t_start, 1)}
+        print(f"behaviour cloning of {args.bc_from}: {bc}")
+        evaluator.evaluate()                       # the cloned policy, at timestep 0
+        warm = min(args.value_warmup_steps, total)
+        if warm > 0:
+            set_actor_trainable(model, False)
+            model.learn(warm, callback=callbacks, progress_bar=args.progress)
+            set_actor_trainable(model, True)
+        if total > warm:
+            model.learn(total - warm, callback=callbacks, progress_bar=args.progress, reset_num_timesteps=False)
+    else:
+        model.learn(total, callback=callbacks, progress_bar=args.progress)
     evaluator.evaluate()
     model.save(out / "model.zip")
     if cfg.normalize:
