@@ -78,3 +78,24 @@ def test_smoke_training_writes_the_run_folder(tmp_path):
     ctrl = PPOController(str(run))
     r = ev.run_episodes(ctrl, episodes=1, seed=0, env_kwargs=ev.env_kwargs_for("default", n_cycles=1, max_episode_s=4.0))
     assert len(r.episodes) == 1
+
+
+def test_behaviour_cloning_warm_start_fits_the_controller(tmp_path):
+    """--bc-from: the cloned actor reproduces the demonstrating controller's actions (small
+    MSE in action space), the clone is evaluated at timestep 0, and the critic warm-up runs."""
+    cfg = {"SMAGrip-v0": {
+        "n_envs": 2, "n_timesteps": 512, "n_steps": 128, "batch_size": 128, "n_epochs": 1, "gamma": 0.999,
+        "policy_kwargs": {"net_arch": [32, 32], "activation_fn": "tanh", "log_std_init": -2.0},
+        "env_kwargs": {"n_cycles": 1, "max_episode_s": 8.0}}}
+    path = tmp_path / "ppo.yaml"
+    path.write_text(yaml.safe_dump(cfg))
+    rc = tp.main(["--config", str(path), "--runs-dir", str(tmp_path), "--run-name", "bc", "--bc-from", "thermostat-tuned",
+                  "--bc-episodes", "2", "--bc-epochs", "150", "--value-warmup-steps", "256", "--eval-every", "100000",
+                  "--eval-episodes", "2", "--no-progress"])
+    assert rc == 0
+    resolved = yaml.safe_load((tmp_path / "bc" / "config.yaml").read_text())
+    bc = resolved["behaviour_cloning"]
+    # 2 episodes of 8 s at 20 ms; the relay acts at +-1, so an untrained actor (mean ~0) has MSE ~1
+    assert bc["samples"] == 2 * 400 and bc["mse"] < 0.1
+    rows = list(csv.DictReader((tmp_path / "bc" / "evaluations.csv").open()))
+    assert int(rows[0]["timesteps"]) == 0
