@@ -65,6 +65,10 @@ class Args:
     """warm start: passes of the actor-mean regression over the demonstrations"""
     value_warmup_steps: int = 100_000
     """warm start: PPO timesteps with the actor frozen, so the critic learns the cloned policy's values first"""
+    freeze_normalization: bool = False
+    """warm start: keep the observation normalization at the demonstrations' statistics during PPO
+    (a running normalization shifts the cloned policy's inputs as its behaviour changes); rewards then
+    pass unscaled"""
 
 
 ACTIVATIONS = {"tanh": "Tanh", "relu": "ReLU", "elu": "ELU"}
@@ -295,6 +299,8 @@ def main(argv=None) -> int:
         resolved["behaviour_cloning"] = {**bc, "seconds": round(time.time() - t_start, 1)}
         print(f"behaviour cloning of {args.bc_from}: {bc}")
         evaluator.evaluate()                       # the cloned policy, at timestep 0
+        if cfg.normalize and args.freeze_normalization:
+            env.training = False
         warm = min(args.value_warmup_steps, total)
         if warm > 0:
             set_actor_trainable(model, False)
