@@ -1,15 +1,20 @@
 # PPO hyperparameters keyed by env id (rl-baselines3-zoo style).
 # Loaded and validated by agents/train_ppo.py (PPOConfig); unknown keys are errors.
 SMAGrip-v0:
+  # The shipped policy (runs/ppo-default, docs/ppo.md): PPO fine-tuning of a behaviour-cloned
+  # thermostat-tuned policy, trained with
+  #   agents/train_ppo.py --env-id SMAGrip-v0 --seed 0 --bc-from thermostat-tuned --freeze-normalization
+  # (small exploration noise and learning rate: the clone is already near the optimum and
+  # larger steps drift away from it). PPO from scratch: configs/ppo-scratch.yaml.
   n_envs: 16
-  n_timesteps: !!float 2e6
+  n_timesteps: !!float 1e6
   policy: MlpPolicy
   n_steps: 256
   batch_size: 1024
   n_epochs: 10
   gamma: 0.998
   gae_lambda: 0.95
-  learning_rate: !!float 3e-4
+  learning_rate: !!float 5e-5
   clip_range: 0.2
   ent_coef: 0.0
   vf_coef: 0.5
@@ -18,7 +23,7 @@ SMAGrip-v0:
   policy_kwargs:
     net_arch: [64, 64]
     activation_fn: tanh
-    log_std_init: -1.0
+    log_std_init: -2.0
   env_kwargs: {}
 
 SMAGripThesis-v0:

@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# The project's main job: set up .venv/, then evaluate every baseline controller on the
+# The project's main job: set up .venv/, then evaluate every baseline controller and the
+# shipped PPO policy (runs/ppo-default) on the
 # default environment (preset default, 3 cycles per episode, 20 episodes with seeds
 # 0..19 — the same episodes for every controller), print the comparison table and write
 # the plots and data under runs/compare/:
@@ -15,7 +16,8 @@ cd "$root"
 scripts/setup.sh
 out=runs/compare
 mkdir -p "$out"
-.venv/bin/sma-grip evaluate --controller all --episodes 20 --seed 0 --preset default \
+policy=(--policy runs/ppo-default)   # the shipped PPO policy (docs/ppo.md), shown beside the baselines
+.venv/bin/sma-grip evaluate --controller all "${policy[@]}" --episodes 20 --seed 0 --preset default \
   --json "$out/summary.json" --plots "$out" "$@"
 echo "outputs in $root/$out/:"
 echo "  plots:  traces.png temperature.png austenite_fraction.png tendon_force.png joint_angles.png current.png"

@@ -99,3 +99,19 @@ def test_behaviour_cloning_warm_start_fits_the_controller(tmp_path):
     assert bc["samples"] == 2 * 400 and bc["mse"] < 0.1
     rows = list(csv.DictReader((tmp_path / "bc" / "evaluations.csv").open()))
     assert int(rows[0]["timesteps"]) == 0
+
+
+def test_shipped_policy_loads_and_completes_two_episodes():
+    """runs/ppo-default (docs/ppo.md) on the default env: both episodes complete every cycle,
+    hold the finger closed and never exceed T_max."""
+    from sma_grip_env import evaluation as ev
+    from sma_grip_env.controllers.ppo import PPOController
+
+    ctrl = PPOController(ROOT / "runs" / "ppo-default")
+    assert ctrl.model_path.name == "best_model.zip" and ctrl.stats_path.name == "best_vecnormalize.pkl"
+    kw = ev.env_kwargs_for("default")
+    assert ctrl.env_mismatch(kw) == []
+    run = ev.run_episodes(ctrl, episodes=2, seed=0, env_kwargs=kw, record_trace=False)
+    s = ev.summarize_episodes(run.episodes, run.task)
+    assert s["episodes"] == 2 and s["cycles"] == 2 * 3
+    assert s["overheat_episodes"] == 0 and s["success_rate"] == 1.0
