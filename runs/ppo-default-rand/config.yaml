@@ -1,0 +1,54 @@
+args:
+  env_id: SMAGrip-v0
+  config: /tmp/ppo/ft.yaml
+  seed: 0
+  total_timesteps: 600000
+  randomize: true
+  run_name: bc-rand-s0
+  runs_dir: /tmp/ppo
+  eval_every: 50000
+  eval_episodes: 16
+  checkpoint_every: 250000
+  tensorboard: false
+  progress: false
+  torch_threads: 1
+  bc_from: thermostat-tuned
+  bc_episodes: 16
+  bc_epochs: 300
+  value_warmup_steps: 100000
+  freeze_normalization: true
+env_id: SMAGrip-v0
+env_kwargs:
+  preset: default
+  reward:
+    shaping_gamma: 0.998
+  randomization: true
+hyperparameters:
+  n_envs: 16
+  n_timesteps: 2000000.0
+  policy: MlpPolicy
+  n_steps: 256
+  batch_size: 1024
+  n_epochs: 10
+  gamma: 0.998
+  gae_lambda: 0.95
+  learning_rate: 5.0e-05
+  learning_rate_schedule: constant
+  clip_range: 0.2
+  ent_coef: 0.0
+  vf_coef: 0.5
+  max_grad_norm: 0.5
+  normalize: true
+  policy_kwargs:
+    activation_fn: tanh
+    log_std_init: -2.0
+    net_arch:
+    - 64
+    - 64
+  env_kwargs: {}
+total_timesteps: 600000
+behaviour_cloning:
+  samples: 53269
+  mse: 0.07622550427913666
+  seconds: 26.5
+wall_time_s: 147.9
