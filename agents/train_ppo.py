@@ -59,6 +59,9 @@ class Args:
     """torch CPU threads (1 is fastest for small MLPs on 2 cores)"""
     bc_from: str = ""
     """warm start: behaviour-clone this controller (e.g. "optimal") before PPO ("" = PPO from scratch)"""
+    bc_margin_s: float = 0.0
+    """warm start from "optimal" only: lengthen its full-current pulse by this much (s), so that the
+    clone's timing errors do not leave it short of the knife-edge optimum"""
     bc_episodes: int = 16
     """warm start: demonstration episodes (run in parallel, seeds 20000 + seed ...)"""
     bc_epochs: int = 300
@@ -173,7 +176,7 @@ def evaluate_policy_cycles(model, vecnorm, env_kwargs: dict, n_episodes: int, se
 
 
 def behaviour_clone(model, vecnorm, controller: str, env_kwargs: dict, n_episodes: int, epochs: int, seed: int,
-                    randomize: bool) -> dict[str, float]:
+                    randomize: bool, margin_s: float = 0.0) -> dict[str, float]:
     """Fit the actor's mean to a controller's actions on its own trajectories (MSE in action
     space), after updating the observation normalization with the visited observations."""
     import torch
@@ -183,7 +186,12 @@ def behaviour_clone(model, vecnorm, controller: str, env_kwargs: dict, n_episode
 
     venv = SMAGripVectorEnv(num_envs=n_episodes, **env_kwargs)
     obs, _ = venv.reset(seed=seed, options={"randomize": randomize})
-    ctrl = make_controller(controller).reset(venv, n_episodes)
+    if controller == "optimal":
+        from sma_grip_env.controllers.optimal import OptimalController
+
+        ctrl = OptimalController(t_on_margin_s=margin_s).reset(venv, n_episodes)
+    else:
+        ctrl = make_controller(controller).reset(venv, n_episodes)
     done = np.zeros(n_episodes, dtype=bool)
     O, A = [], []
     while not done.all():
@@ -295,7 +303,7 @@ def main(argv=None) -> int:
     if args.bc_from:
         evaluator.init_callback(model)
         bc = behaviour_clone(model, env if cfg.normalize else None, args.bc_from, env_kwargs, args.bc_episodes,
-                             args.bc_epochs, 20_000 + args.seed, args.randomize)
+                             args.bc_epochs, 20_000 + args.seed, args.randomize, args.bc_margin_s)
         resolved["behaviour_cloning"] = {**bc, "seconds": round(time.time() - t_start, 1)}
         print(f"behaviour cloning of {args.bc_from}: {bc}")
         evaluator.evaluate()                       # the cloned policy, at timestep 0

@@ -215,3 +215,20 @@ def test_optimal_with_a_bare_task_reconstructs_the_state():
             break
     assert info["episode_metrics"]["cycles_completed"] == 1
     assert c.plans and c.plans[0].feasible
+
+
+def test_optimal_pulse_margin_for_demonstrations():
+    """OptimalController(t_on_margin_s=...): the same optimum with a longer full-current pulse
+    (a behaviour-cloning demonstration off the knife edge); it still closes, costs cycle time,
+    and is cached apart from the plain optimum."""
+    from sma_grip_env.controllers.optimal import OptimalController
+
+    kw = ev.env_kwargs_for("default", n_cycles=1, max_episode_s=40.0)
+    plain = OptimalController()
+    ev.run_episodes(plain, episodes=1, seed=0, env_kwargs=kw, record_trace=False)
+    wide = OptimalController(t_on_margin_s=0.02)
+    r = ev.run_episodes(wide, episodes=1, seed=0, env_kwargs=kw, record_trace=False)
+    p0, p1 = plain.plans[0], wide.plans[0]
+    assert p1.t_on_s == pytest.approx(p0.t_on_s + 0.02, abs=1e-12)
+    assert p1.feasible and p1.cycle_time_s > p0.cycle_time_s
+    assert r.episodes[0].cycles[0]["cycle_time_s"] == pytest.approx(p1.cycle_time_s, abs=1e-9)

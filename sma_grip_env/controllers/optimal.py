@@ -309,8 +309,13 @@ def _key_of(r: Rollout, i: int) -> tuple[float, float]:
     return (float(r.cycle_time_s[i]), float(r.score_s[i]))
 
 
-def plan_cycle(task: tk.Task, state0: S.State, *, horizon_s: float = HORIZON_S, seed: int = 0) -> Plan:
-    """Time-optimal schedule for one cycle from ``state0`` (at the grip command)."""
+def plan_cycle(task: tk.Task, state0: S.State, *, horizon_s: float = HORIZON_S, seed: int = 0,
+               t_on_margin_s: float = 0.0) -> Plan:
+    """Time-optimal schedule for one cycle from ``state0`` (at the grip command).
+
+    ``t_on_margin_s`` > 0 lengthens the full-current pulse of the optimum found by that much
+    (a demonstration for behaviour cloning that does not sit on the knife edge: a pulse
+    1 ms shorter than the optimum can stall short of the closed threshold)."""
     from scipy.optimize import differential_evolution
 
     cfg = task.config
@@ -404,6 +409,7 @@ def plan_cycle(task: tk.Task, state0: S.State, *, horizon_s: float = HORIZON_S, 
             x_best, k_best = (X[0], Th_opts[Th_index(X[4:5])[0]], X[1], X[2], float(Tc_of(X[3]))), key
 
     t_on, T_h, lev, t_lev, T_c = x_best
+    t_on = t_on + t_on_margin_s if t_on > 0 else t_on
     final = rollout(task, state0, [t_on], [T_h], lev, t_lev, T_close_K=[T_c], horizon_s=horizon_s, record=True)
     evals += 1
     used_hold = bool(final.hold_engaged[0])
@@ -444,14 +450,15 @@ class OptimalController(Controller):
     _CACHE: dict[Any, Plan] = {}
     _CACHE_MAX = 512
 
-    def __init__(self, horizon_s: float = HORIZON_S) -> None:
+    def __init__(self, horizon_s: float = HORIZON_S, t_on_margin_s: float = 0.0) -> None:
         super().__init__()
         self.horizon_s = float(horizon_s)
+        self.t_on_margin_s = float(t_on_margin_s)
         self.plans: list[Plan] = []
         self.last_plan: Plan | None = None
 
     def settings(self) -> dict[str, Any]:
-        return {"horizon_s": self.horizon_s}
+        return {"horizon_s": self.horizon_s, "t_on_margin_s": self.t_on_margin_s}
 
     def _on_reset(self) -> None:
         self._sched: list[np.ndarray | None] = [None] * self.n_envs
@@ -464,10 +471,10 @@ class OptimalController(Controller):
         state = self.handle.state_for(i) if self.handle.has_state else None
         if state is None:
             state = _state_from_obs(obs_row, task)
-        key = _key(task, state)
+        key = (_key(task, state), self.horizon_s, self.t_on_margin_s)
         plan = self._CACHE.get(key)
         if plan is None:
-            plan = plan_cycle(task, state, horizon_s=self.horizon_s)
+            plan = plan_cycle(task, state, horizon_s=self.horizon_s, t_on_margin_s=self.t_on_margin_s)
             if len(self._CACHE) >= self._CACHE_MAX:
                 self._CACHE.clear()
             self._CACHE[key] = plan
