@@ -58,7 +58,9 @@ class Args:
     torch_threads: int = 1
     """torch CPU threads (1 is fastest for small MLPs on 2 cores)"""
     bc_from: str = ""
-    """warm start: behaviour-clone this controller (e.g. "optimal") before PPO ("" = PPO from scratch)"""
+    """warm start: behaviour-clone this controller (e.g. "optimal") before PPO ("" = the config's
+    ``warm_start``, if any; "none" = PPO from scratch). The other bc/warm-up flags below override
+    the config's ``warm_start`` values when given"""
     bc_margin_s: float = 0.0
     """warm start from "optimal" only: lengthen its full-current pulse by this much (s), so that the
     clone's timing errors do not leave it short of the knife-edge optimum"""
@@ -75,6 +77,21 @@ class Args:
 
 
 ACTIVATIONS = {"tanh": "Tanh", "relu": "ReLU", "elu": "ELU"}
+# config warm_start key -> Args field
+WARM_START_FLAGS = {"controller": "bc_from", "margin_s": "bc_margin_s", "episodes": "bc_episodes",
+                    "epochs": "bc_epochs", "value_warmup_steps": "value_warmup_steps",
+                    "freeze_normalization": "freeze_normalization"}
+
+
+def resolve_warm_start(args: "Args", cfg: "PPOConfig") -> "Args":
+    """Args with the config's warm_start values filled in where the command line kept the default."""
+    defaults = Args()
+    upd = {}
+    for key, name in WARM_START_FLAGS.items():
+        if key in cfg.warm_start and getattr(args, name) == getattr(defaults, name):
+            upd[name] = type(getattr(defaults, name))(cfg.warm_start[key])
+    out = dataclasses.replace(args, **upd)
+    return dataclasses.replace(out, bc_from="") if out.bc_from == "none" else out
 
 
 @dataclass(frozen=True)
@@ -98,6 +115,7 @@ class PPOConfig:
     normalize: bool = True
     policy_kwargs: dict = field(default_factory=dict)
     env_kwargs: dict = field(default_factory=dict)
+    warm_start: dict = field(default_factory=dict)   # defaults of the --bc-* flags (see Args)
 
     def __post_init__(self) -> None:
         if self.n_envs < 1 or self.n_steps < 1 or self.batch_size < 1 or self.n_timesteps <= 0:
@@ -106,6 +124,9 @@ class PPOConfig:
             raise ValueError("ppo config: gamma and gae_lambda must be in (0, 1]")
         if self.learning_rate_schedule not in ("constant", "linear"):
             raise ValueError("ppo config: learning_rate_schedule must be 'constant' or 'linear'")
+        bad = set(self.warm_start) - set(WARM_START_FLAGS)
+        if bad:
+            raise ValueError(f"ppo config: unknown warm_start key(s) {sorted(bad)} (known: {sorted(WARM_START_FLAGS)})")
         unknown = set(self.policy_kwargs) - {"net_arch", "activation_fn", "log_std_init"}
         if unknown:
             raise ValueError(f"ppo config: unknown policy_kwargs {sorted(unknown)}")
@@ -240,6 +261,7 @@ def main(argv=None) -> int:
 
     torch.set_num_threads(args.torch_threads)
     cfg = load_config(args.config, args.env_id)
+    args = resolve_warm_start(args, cfg)
     total = int(args.total_timesteps or cfg.n_timesteps)
     preset = {"SMAGrip-v0": "default", "SMAGripThesis-v0": "thesis"}[args.env_id]
     env_kwargs = {"preset": preset, **cfg.env_kwargs}

@@ -1,13 +1,14 @@
 # PPO hyperparameters keyed by env id (rl-baselines3-zoo style).
 # Loaded and validated by agents/train_ppo.py (PPOConfig); unknown keys are errors.
 SMAGrip-v0:
-  # The shipped policy (runs/ppo-default, docs/ppo.md): PPO fine-tuning of a behaviour-cloned
-  # thermostat-tuned policy, trained with
-  #   agents/train_ppo.py --env-id SMAGrip-v0 --seed 0 --bc-from thermostat-tuned --freeze-normalization
-  # (small exploration noise and learning rate: the clone is already near the optimum and
-  # larger steps drift away from it). PPO from scratch: configs/ppo-scratch.yaml.
+  # The shipped policy (runs/ppo-default, docs/ppo.md): behaviour cloning of the optimal
+  # planner with a 20 ms longer pulse (warm_start), then PPO; reproduced by
+  #   agents/train_ppo.py --env-id SMAGrip-v0 --seed 0
+  # Small exploration noise and learning rate: the clone is already near the optimum, and
+  # the policy drifts away from it after ~300k steps (docs/ppo.md). PPO from scratch:
+  # configs/ppo-scratch.yaml (or --bc-from none).
   n_envs: 16
-  n_timesteps: !!float 1e6
+  n_timesteps: !!float 3e5
   policy: MlpPolicy
   n_steps: 256
   batch_size: 1024
@@ -25,6 +26,13 @@ SMAGrip-v0:
     activation_fn: tanh
     log_std_init: -2.0
   env_kwargs: {}
+  warm_start:
+    controller: optimal
+    margin_s: 0.02
+    episodes: 16
+    epochs: 300
+    value_warmup_steps: !!float 1e5
+    freeze_normalization: true
 
 SMAGripThesis-v0:
   n_envs: 16

@@ -1,10 +1,10 @@
 args:
   env_id: SMAGrip-v0
-  config: /tmp/ppo/ft.yaml
+  config: /work/main/configs/ppo.yaml
   seed: 0
-  total_timesteps: 600000
+  total_timesteps: 1500000
   randomize: true
-  run_name: bc-rand-s0
+  run_name: bc-rand-long
   runs_dir: /tmp/ppo
   eval_every: 50000
   eval_episodes: 16
@@ -25,7 +25,7 @@ env_kwargs:
   randomization: true
 hyperparameters:
   n_envs: 16
-  n_timesteps: 2000000.0
+  n_timesteps: 1000000.0
   policy: MlpPolicy
   n_steps: 256
   batch_size: 1024
@@ -40,15 +40,15 @@ hyperparameters:
   max_grad_norm: 0.5
   normalize: true
   policy_kwargs:
-    activation_fn: tanh
-    log_std_init: -2.0
     net_arch:
     - 64
     - 64
+    activation_fn: tanh
+    log_std_init: -2.0
   env_kwargs: {}
-total_timesteps: 600000
+total_timesteps: 1500000
 behaviour_cloning:
   samples: 53269
   mse: 0.07622550427913666
-  seconds: 26.5
-wall_time_s: 147.9
+  seconds: 29.3
+wall_time_s: 289.9

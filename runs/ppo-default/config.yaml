@@ -1,10 +1,10 @@
 args:
   env_id: SMAGrip-v0
-  config: /tmp/ppo/ft.yaml
+  config: /work/main/configs/ppo.yaml
   seed: 0
-  total_timesteps: 1500000
+  total_timesteps: 600000
   randomize: false
-  run_name: e17
+  run_name: bco-m20
   runs_dir: /tmp/ppo
   eval_every: 50000
   eval_episodes: 16
@@ -12,7 +12,8 @@ args:
   tensorboard: false
   progress: false
   torch_threads: 1
-  bc_from: thermostat-tuned
+  bc_from: optimal
+  bc_margin_s: 0.02
   bc_episodes: 16
   bc_epochs: 300
   value_warmup_steps: 100000
@@ -24,7 +25,7 @@ env_kwargs:
     shaping_gamma: 0.998
 hyperparameters:
   n_envs: 16
-  n_timesteps: 2000000.0
+  n_timesteps: 1000000.0
   policy: MlpPolicy
   n_steps: 256
   batch_size: 1024
@@ -39,15 +40,15 @@ hyperparameters:
   max_grad_norm: 0.5
   normalize: true
   policy_kwargs:
-    activation_fn: tanh
-    log_std_init: -2.0
     net_arch:
     - 64
     - 64
+    activation_fn: tanh
+    log_std_init: -2.0
   env_kwargs: {}
-total_timesteps: 1500000
+total_timesteps: 600000
 behaviour_cloning:
-  samples: 36976
-  mse: 0.0074259331449866295
-  seconds: 24.1
-wall_time_s: 311.3
+  samples: 35904
+  mse: 0.0004475082678254694
+  seconds: 69.8
+wall_time_s: 160.0
