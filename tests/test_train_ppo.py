@@ -38,6 +38,7 @@ def test_shipped_config_loads_with_floats(env_id):
     ({"n_envs": 2, "n_timesteps": 10, "gamma": 1.5}, "gamma"),
     ({"n_envs": 2, "n_timesteps": 10, "policy_kwargs": {"activation_fn": "sigmoid"}}, "activation_fn"),
     ({"n_envs": 2, "n_timesteps": 10, "learning_rate_schedule": "cosine"}, "learning_rate_schedule"),
+    ({"n_envs": 2, "n_timesteps": 10, "warm_start": {"controler": "optimal"}}, "warm_start"),
 ])
 def test_bad_config_is_rejected(tmp_path, entry, needle):
     path = tmp_path / "ppo.yaml"
@@ -46,6 +47,17 @@ def test_bad_config_is_rejected(tmp_path, entry, needle):
         tp.load_config(str(path), "SMAGrip-v0")
     with pytest.raises(ValueError, match="no entry"):
         tp.load_config(str(path), "SMAGripThesis-v0")
+
+
+def test_warm_start_from_the_config_and_command_line_overrides():
+    cfg = tp.load_config(str(ROOT / "configs" / "ppo.yaml"), "SMAGrip-v0")
+    a = tp.resolve_warm_start(tp.parse_args([]), cfg)
+    assert (a.bc_from, a.bc_margin_s, a.freeze_normalization, a.value_warmup_steps) == ("optimal", 0.02, True, 100_000)
+    b = tp.resolve_warm_start(tp.parse_args(["--bc-from", "thermostat-tuned", "--bc-epochs", "7"]), cfg)
+    assert (b.bc_from, b.bc_epochs, b.bc_margin_s) == ("thermostat-tuned", 7, 0.02)
+    assert tp.resolve_warm_start(tp.parse_args(["--bc-from", "none"]), cfg).bc_from == ""
+    scratch = tp.load_config(str(ROOT / "configs" / "ppo-scratch.yaml"), "SMAGrip-v0")
+    assert tp.resolve_warm_start(tp.parse_args([]), scratch).bc_from == ""
 
 
 def test_smoke_training_writes_the_run_folder(tmp_path):
