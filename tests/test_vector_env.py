@@ -374,3 +374,20 @@ def test_ppo_on_sb3_vecenv(normalize):
     assert all(ep["l"] == 25 and np.isfinite(ep["r"]) for ep in model.ep_info_buffer)
     if normalize:
         assert np.all(np.isfinite(env.obs_rms.mean)) and env.obs_rms.count > 256
+
+
+def test_presets_accessor_gives_each_sub_env_its_randomized_parameters():
+    from sma_grip_env.controllers.base import EnvHandle
+
+    venv = SMAGripVectorEnv(num_envs=3, randomization=True, n_cycles=1, max_episode_s=2.0)
+    _, infos = venv.reset(seed=4)
+    pres = venv.presets
+    assert len(pres) == 3 and all(p is not venv.base_task.preset for p in pres)
+    assert len({p.params.thermal.T_amb_K for p in pres}) == 3
+    for i, p in enumerate(pres):
+        assert p.params.thermal.T_amb_K == pytest.approx(
+            venv.base_task.preset.params.thermal.T_amb_K + infos["sampled_parameters"]["T_amb_offset_K"][i])
+    handle = EnvHandle(venv)
+    assert [handle.task_for(i).preset for i in range(3)] == list(pres)
+    venv.reset(seed=4, options={"randomize": False})
+    assert all(p is venv.base_task.preset for p in venv.presets)

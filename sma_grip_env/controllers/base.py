@@ -89,7 +89,7 @@ class EnvHandle:
         if self._env is not None:
             return self._env.task
         if self._venv is not None:
-            pre = self._venv._presets[i]  # per-env (randomized) presets of SMAGripVectorEnv
+            pre = self._venv.presets[i]  # per-env (randomized) presets of SMAGripVectorEnv
             if pre is self.base_task.preset:
                 return self.base_task
             key = pre.params

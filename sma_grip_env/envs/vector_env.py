@@ -59,6 +59,12 @@ class SMAGripVectorEnv(VectorEnv):
         self._nominal_row = K.pack_env(self.base_task.model.thermal, self.base_task.model.kinetics)
         self._Pe = self._nominal_row.copy()
 
+    @property
+    def presets(self) -> tuple:
+        """The parameter set (Preset) of every sub-env for its current episode (randomized
+        ones differ from ``base_task.preset``)."""
+        return tuple(self._presets)
+
     # ------------------------------------------------------------------ helpers
     def _model_for(self, idx) -> S.Model:
         presets = [self._presets[i] for i in idx]
