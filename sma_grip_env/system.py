@@ -210,10 +210,9 @@ def tendon_force_of_excursion_1(excursion, xi, fo):
 # ------------------------------------------------------------------ finger ODE
 @njit
 def _solve3(M, b0, b1, b2):
-    """x = M^-1 b for a 3x3 M (Cramer's rule; M is the SPD mass matrix)."""
-    a, b, c = M[0, 0], M[0, 1], M[0, 2]
-    d, e, f = M[1, 0], M[1, 1], M[1, 2]
-    g, h, i = M[2, 0], M[2, 1], M[2, 2]
+    """x = M^-1 b for a 3x3 M given as a row-order 9-tuple (Cramer's rule; M is the SPD
+    mass matrix of :func:`physics.finger.mass_matrix_entries`)."""
+    a, b, c, d, e, f, g, h, i = M
     A = e * i - f * h
     B = f * g - d * i
     C = d * h - e * g
@@ -255,7 +254,7 @@ def finger_rhs(t, y, xi_a, xi_b, t_a, h, fm, fo, coriolis, relax):
         r0 -= mu[0, 1] * s01 * v1 * v1 + mu[0, 2] * s02 * v2 * v2
         r1 -= -mu[1, 0] * s01 * v0 * v0 + mu[1, 2] * s12 * v2 * v2
         r2 -= -mu[2, 0] * s02 * v0 * v0 - mu[2, 1] * s12 * v1 * v1
-    a0, a1, a2 = _solve3(fg.mass_matrix_1(np.array((q0, q1, q2)), fm), r0, r1, r2)
+    a0, a1, a2 = _solve3(fg.mass_matrix_entries(q0, q1, q2, fm), r0, r1, r2)
     out = np.empty(y.shape[0])
     out[0], out[1], out[2] = v0, v1, v2
     out[3], out[4], out[5] = a0, a1, a2
@@ -287,19 +286,17 @@ def finger_jac(t, y, xi_a, xi_b, t_a, h, fm, fo, coriolis, relax):
     _, dF, _ = tendon_force_1(fo.delta0 - exc, xi, fo)
     sv = (fm.r[0] - fm.r[1], fm.r[1] - fm.r[2], fm.r[2])
     Kr = fm.K_relax
-    # A^T diag(Kr) A is tridiagonal: (Kr0 + Kr1, -Kr1, 0; -Kr1, Kr1 + Kr2, -Kr2; 0, -Kr2, Kr2)
-    Kq = np.empty((3, 3))
-    for i in range(3):
-        for k in range(3):
-            Kq[i, k] = fm.K_abs[i, k] + dF * sv[i] * sv[k]
-    Kq[0, 0] += Kr[0] + Kr[1]
-    Kq[0, 1] -= Kr[1]
-    Kq[1, 0] -= Kr[1]
-    Kq[1, 1] += Kr[1] + Kr[2]
-    Kq[1, 2] -= Kr[2]
-    Kq[2, 1] -= Kr[2]
-    Kq[2, 2] += Kr[2]
-    Minv = fg.inv3(fg.mass_matrix_1(q, fm))
+    Ka = fm.K_abs
+    # Kq = K_abs + dF s s^T + A^T diag(Kr) A, the last tridiagonal:
+    # (Kr0 + Kr1, -Kr1, 0; -Kr1, Kr1 + Kr2, -Kr2; 0, -Kr2, Kr2)
+    Kq = ((Ka[0, 0] + dF * sv[0] * sv[0]) + (Kr[0] + Kr[1]), (Ka[0, 1] + dF * sv[0] * sv[1]) - Kr[1],
+          Ka[0, 2] + dF * sv[0] * sv[2],
+          (Ka[1, 0] + dF * sv[1] * sv[0]) - Kr[1], (Ka[1, 1] + dF * sv[1] * sv[1]) + (Kr[1] + Kr[2]),
+          (Ka[1, 2] + dF * sv[1] * sv[2]) - Kr[2],
+          Ka[2, 0] + dF * sv[2] * sv[0], (Ka[2, 1] + dF * sv[2] * sv[1]) - Kr[2],
+          (Ka[2, 2] + dF * sv[2] * sv[2]) + Kr[2])
+    Minv = fg.inv3_entries(fg.mass_matrix_entries(q[0], q[1], q[2], fm))
+    Bd = fm.B
     J = np.zeros((n, n))
     for i in range(3):
         J[i, 3 + i] = 1.0
@@ -307,16 +304,16 @@ def finger_jac(t, y, xi_a, xi_b, t_a, h, fm, fo, coriolis, relax):
             a = 0.0
             b = 0.0
             for j in range(3):
-                a += Minv[i, j] * Kq[j, k]
-                b += Minv[i, j] * fm.B[j, k]
+                a += Minv[3 * i + j] * Kq[3 * j + k]
+                b += Minv[3 * i + j] * Bd[j, k]
             J[3 + i, k] = -a
             J[3 + i, 3 + k] = -b
     if relax:
         # d q''/d theta_v = M^-1 A^T diag(Kr); A^T diag(Kr) = (Kr0, -Kr1, 0; 0, Kr1, -Kr2; 0, 0, Kr2)
         for i in range(3):
-            J[3 + i, 6] = Minv[i, 0] * Kr[0]
-            J[3 + i, 7] = -Minv[i, 0] * Kr[1] + Minv[i, 1] * Kr[1]
-            J[3 + i, 8] = -Minv[i, 1] * Kr[2] + Minv[i, 2] * Kr[2]
+            J[3 + i, 6] = Minv[3 * i] * Kr[0]
+            J[3 + i, 7] = -Minv[3 * i] * Kr[1] + Minv[3 * i + 1] * Kr[1]
+            J[3 + i, 8] = -Minv[3 * i + 1] * Kr[2] + Minv[3 * i + 2] * Kr[2]
         # theta_v' = g(A q - theta_v), g' = 1 / tau (linear dashpot) or cosh(...) / tau (Eyring)
         if fm.flow_angle > 0.0:
             th0, th1, th2 = q[0], q[1] - q[0], q[2] - q[1]
@@ -345,7 +342,7 @@ def finger_dfdt(t, y, xi_a, xi_b, t_a, h, fm, fo, coriolis, relax):
     _, _, dF_dxi = tendon_force_1(fo.delta0 - exc, xi, fo)
     dF = dF_dxi * (xi_b - xi_a) / h
     out = np.zeros(y.shape[0])
-    out[3], out[4], out[5] = _solve3(fg.mass_matrix_1(q, fm), (fm.r[0] - fm.r[1]) * dF, (fm.r[1] - fm.r[2]) * dF,
+    out[3], out[4], out[5] = _solve3(fg.mass_matrix_entries(q[0], q[1], q[2], fm), (fm.r[0] - fm.r[1]) * dF, (fm.r[1] - fm.r[2]) * dF,
                                      fm.r[2] * dF)
     return out
 

@@ -236,9 +236,9 @@ METRICS = ("close_latency_s", "open_latency_s", "cycle_time_s", "peak_temperatur
            "energy_J", "grip_force_N", "held_fraction")
 # one output row per env and step: reward, cost, flags, then the metrics (valid where cycle_done)
 OUTPUTS = ("reward", "cost", "terminated", "truncated", "cycle_done", "current_A", "temperature_C", "episode_cost",
-           *METRICS)
-O_REWARD, O_COST, O_TERMINATED, O_TRUNCATED, O_CYCLE_DONE, O_CURRENT, O_TEMPERATURE_C, O_EPISODE_COST = range(8)
-O_METRICS = 8
+           "phase", *METRICS)
+O_REWARD, O_COST, O_TERMINATED, O_TRUNCATED, O_CYCLE_DONE, O_CURRENT, O_TEMPERATURE_C, O_EPISODE_COST, O_PHASE = range(9)
+O_METRICS = 9
 
 
 class TaskK(NamedTuple):
@@ -336,7 +336,8 @@ def advance_1(tkk, bf, bi, ex_prev, T_prev, ex, F, T, joule, out):
     ``bf``/``bi``: the env's book rows (:data:`BOOK_FLOAT`, :data:`BOOK_INT`); ``ex_prev``,
     ``T_prev``: tendon excursion and temperature before the step; ``ex``, ``F``, ``T``
     after it; ``joule``: the step's electrical energy. Writes reward, cost, terminated and
-    cycle_done, and the cycle's metrics when one completed, into ``out`` (:data:`OUTPUTS`).
+    cycle_done, the new phase, and the cycle's metrics when one completed, into ``out``
+    (:data:`OUTPUTS`).
     """
     dt = tkk.dt_s
     phase = bi[I_PHASE]
@@ -421,6 +422,7 @@ def advance_1(tkk, bf, bi, ex_prev, T_prev, ex, F, T, joule, out):
     out[O_TERMINATED] = 1.0 if (last or damaged) else 0.0
     out[O_CYCLE_DONE] = 1.0 if opened else 0.0
     out[O_EPISODE_COST] = bf[B_EP_COST]
+    out[O_PHASE] = new_phase
 
 
 @njit
@@ -507,7 +509,7 @@ def step_info(book: Book, out_row, i: int, final: bool) -> dict[str, Any]:
     """The info dict of env ``i`` after a step (the single env's info; the vector env's final_info),
     from its output row (:data:`OUTPUTS`) as a list of floats."""
     info: dict[str, Any] = {"cost": out_row[O_COST], "episode_cost": out_row[O_EPISODE_COST],
-                            "current_A": out_row[O_CURRENT], "phase": PHASE_NAMES[int(book.phase[i])],
+                            "current_A": out_row[O_CURRENT], "phase": PHASE_NAMES[int(out_row[O_PHASE])],
                             "temperature_C": out_row[O_TEMPERATURE_C]}
     if out_row[O_CYCLE_DONE]:
         info["cycle"] = dict(zip(METRICS, out_row[O_METRICS:]))

@@ -111,18 +111,34 @@ def ros2_step(f, jac, dfdt, t, y, h, args):
     W k1 = f(t, y) + g h f_t;  W k2 = f(t + h, y + h k1) - 2 k1 - g h f_t;
     y+ = y + 3/2 h k1 + 1/2 h k2.
 
-    W is factored once for both stages.
+    W is factored once for both stages. The arrays that ``f``, ``jac`` and ``dfdt`` return
+    are fresh, so they are overwritten in place (the step allocates only its stage point
+    and the pivots; the operations and their order are those of the formulas above).
     """
     n = y.shape[0]
     gh = ROS2_GAMMA * h
-    W = -gh * jac(t, y, *args)
+    W = jac(t, y, *args)
     for i in range(n):
+        for j in range(n):
+            W[i, j] *= -gh
         W[i, i] += 1.0
-    ft = gh * dfdt(t, y, *args)
+    ft = dfdt(t, y, *args)
+    k1 = f(t, y, *args)
+    for i in range(n):
+        ft[i] *= gh
+        k1[i] += ft[i]
     LU, piv = _lu_factor_inplace(W)
-    k1 = _lu_solve_inplace(LU, piv, f(t, y, *args) + ft)
-    k2 = _lu_solve_inplace(LU, piv, f(t + h, y + h * k1, *args) - 2.0 * k1 - ft)
-    return y + 1.5 * h * k1 + 0.5 * h * k2
+    _lu_solve_inplace(LU, piv, k1)
+    ys = np.empty(n)
+    for i in range(n):
+        ys[i] = y[i] + h * k1[i]
+    k2 = f(t + h, ys, *args)
+    for i in range(n):
+        k2[i] = k2[i] - 2.0 * k1[i] - ft[i]
+    _lu_solve_inplace(LU, piv, k2)
+    for i in range(n):
+        ys[i] = y[i] + 1.5 * h * k1[i] + 0.5 * h * k2[i]
+    return ys
 
 
 @njit_inline

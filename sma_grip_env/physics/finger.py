@@ -128,13 +128,25 @@ def tendon_excursion(theta, fm: FingerModel):
 
 # ---------------------------------------------------------------- dynamics
 @njit
+def mass_matrix_entries(q0, q1, q2, fm):
+    """M(q) of :func:`mass_matrix_1` as a 9-tuple in row order (no array: the hot path
+    solves with it directly)."""
+    mu, J = fm.mu, fm.J
+    c01, c02, c12 = math.cos(q0 - q1), math.cos(q0 - q2), math.cos(q1 - q2)
+    c10, c20, c21 = math.cos(q1 - q0), math.cos(q2 - q0), math.cos(q2 - q1)
+    return (mu[0, 0] + J[0], mu[0, 1] * c01, mu[0, 2] * c02,
+            mu[1, 0] * c10, mu[1, 1] + J[1], mu[1, 2] * c12,
+            mu[2, 0] * c20, mu[2, 1] * c21, mu[2, 2] + J[2])
+
+
+@njit
 def mass_matrix_1(q, fm):
     """M(q)_jk = mu_jk cos(q_j - q_k) + J_j delta_jk (one finger, q of shape (3,))."""
+    m = mass_matrix_entries(q[0], q[1], q[2], fm)
     M = np.empty((3, 3))
     for j in range(3):
         for k in range(3):
-            M[j, k] = fm.mu[j, k] * math.cos(q[j] - q[k])
-        M[j, j] += fm.J[j]
+            M[j, k] = m[3 * j + k]
     return M
 
 
@@ -179,25 +191,27 @@ def maxwell_rate_1(strain, tau, phi):
 
 
 @njit
-def inv3(M):
-    """Inverse of a 3x3 matrix by the adjugate (the mass matrix is SPD, never singular)."""
-    a, b, c = M[0, 0], M[0, 1], M[0, 2]
-    d, e, f = M[1, 0], M[1, 1], M[1, 2]
-    g, h, i = M[2, 0], M[2, 1], M[2, 2]
+def inv3_entries(m):
+    """Inverse of a 3x3 matrix given as a row-order 9-tuple, by the adjugate, as a 9-tuple
+    (the mass matrix is SPD, never singular)."""
+    a, b, c, d, e, f, g, h, i = m
     A = e * i - f * h
     B = -(d * i - f * g)
     C = d * h - e * g
     det = a * A + b * B + c * C
+    return (A / det, -(b * i - c * h) / det, (b * f - c * e) / det,
+            B / det, (a * i - c * g) / det, -(a * f - c * d) / det,
+            C / det, -(a * h - b * g) / det, (a * e - b * d) / det)
+
+
+@njit
+def inv3(M):
+    """Inverse of a 3x3 matrix by the adjugate (array form of :func:`inv3_entries`)."""
+    m = inv3_entries((M[0, 0], M[0, 1], M[0, 2], M[1, 0], M[1, 1], M[1, 2], M[2, 0], M[2, 1], M[2, 2]))
     out = np.empty((3, 3))
-    out[0, 0] = A / det
-    out[0, 1] = -(b * i - c * h) / det
-    out[0, 2] = (b * f - c * e) / det
-    out[1, 0] = B / det
-    out[1, 1] = (a * i - c * g) / det
-    out[1, 2] = -(a * f - c * d) / det
-    out[2, 0] = C / det
-    out[2, 1] = -(a * h - b * g) / det
-    out[2, 2] = (a * e - b * d) / det
+    for j in range(3):
+        for k in range(3):
+            out[j, k] = m[3 * j + k]
     return out
 
 
