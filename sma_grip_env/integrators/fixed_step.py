@@ -71,10 +71,9 @@ def _lu_solve_inplace(LU, piv, x):
         p = piv[c]
         if p != c:
             x[c], x[p] = x[p], x[c]
+        xc = x[c]
         for r in range(c + 1, n):
-            fac = LU[r, c]
-            if fac != 0.0:
-                x[r] -= fac * x[c]
+            x[r] -= LU[r, c] * xc
     for c in range(n - 1, -1, -1):
         s = x[c]
         for k in range(c + 1, n):

@@ -132,11 +132,11 @@ def mass_matrix_entries(q0, q1, q2, fm):
     """M(q) of :func:`mass_matrix_1` as a 9-tuple in row order (no array: the hot path
     solves with it directly)."""
     mu, J = fm.mu, fm.J
+    # cos is even (and exactly so in IEEE libms: cos(-x) == cos(x)), so cos(q_k - q_j) = cos(q_j - q_k)
     c01, c02, c12 = math.cos(q0 - q1), math.cos(q0 - q2), math.cos(q1 - q2)
-    c10, c20, c21 = math.cos(q1 - q0), math.cos(q2 - q0), math.cos(q2 - q1)
     return (mu[0, 0] + J[0], mu[0, 1] * c01, mu[0, 2] * c02,
-            mu[1, 0] * c10, mu[1, 1] + J[1], mu[1, 2] * c12,
-            mu[2, 0] * c20, mu[2, 1] * c21, mu[2, 2] + J[2])
+            mu[1, 0] * c01, mu[1, 1] + J[1], mu[1, 2] * c12,
+            mu[2, 0] * c02, mu[2, 1] * c12, mu[2, 2] + J[2])
 
 
 @njit
