@@ -179,7 +179,7 @@ class SMAGripEnv(gym.Env):
             buf.action[0] = action.item() if type(action) is np.ndarray else np.asarray(action, dtype=float).item()
         except (ValueError, TypeError):
             raise ValueError(f"expected 1 action value, got shape {np.shape(action)}") from None
-        status = K.env_step(self._packed[1], self._packed[2], buf.X, buf.XI, buf.action, buf.obs, buf.out)
+        status = K.env_step(self._packed[1], self._packed[2], buf.X, buf.XI, buf.obs)
         if status:
             if status == K.BAD_ACTION:
                 raise ValueError(f"action must be finite, got {np.asarray(action).tolist()}")

@@ -32,11 +32,14 @@ from . import task as tk
 from .observation import N_OBS, observe_1
 
 # ------------------------------------------------------------------ packed layouts
-# per-env float row: state (T, xi, q, q', theta_v), then the book's float fields
+# per-env float row: state (T, xi, q, q', theta_v), the book's float fields, the action,
+# then the step's outputs (:data:`task.OUTPUTS`)
 X_T, X_XI, X_Q, X_QD, X_THV = 0, 1, 2, 5, 8
 N_STATE = 11
 X_BOOK = N_STATE
-N_X = N_STATE + len(tk.BOOK_FLOAT)
+X_ACTION = X_BOOK + len(tk.BOOK_FLOAT)
+X_OUT = X_ACTION + 1
+N_X = X_OUT + len(tk.OUTPUTS)
 
 # shared parameters: finger, force law, task, flags, then the force table
 _FINGER = (("l", 3), ("x1", 1), ("K", 3), ("r", 3), ("mu", 9), ("J", 3), ("grav", 3), ("K_abs", 9), ("B", 9),
@@ -111,17 +114,19 @@ def _excursion(x, r):
 
 
 @njit
-def env_step(P, Pe, X, XI, action, obs, out):
+def env_step(P, Pe, X, XI, obs):
     """Advance every env of the batch by one control step, in place.
 
-    ``X`` (B, N_X) / ``XI`` (B, 3): state and book rows; ``action`` (B,) in [-1, 1]
-    (clipped); writes ``obs`` (B, N_OBS) float32 and ``out`` (B, len(task.OUTPUTS)).
+    ``X`` (B, N_X) / ``XI`` (B, 3): state, book, action and output rows (the action in
+    [-1, 1], clipped, at :data:`X_ACTION`); writes the outputs (:data:`task.OUTPUTS`, at
+    :data:`X_OUT`) and ``obs`` (B, N_OBS) float32. Every argument is one array to unbox
+    per call, so the action and the outputs share the float row.
     Returns :data:`OK`; :data:`BAD_ACTION` (nothing advanced) if an action is not finite;
     :data:`NON_FINITE` if the simulation produced a non-finite state.
     """
     B = X.shape[0]
     for e in range(B):
-        if not math.isfinite(action[e]):
+        if not math.isfinite(X[e, X_ACTION]):
             return BAD_ACTION
     th, kin, fm, fo, tkk = _unpack(P, Pe)
     g = P_FLAGS
@@ -136,7 +141,7 @@ def env_step(P, Pe, X, XI, action, obs, out):
     status = OK
     for e in range(B):
         x = X[e]
-        cur = tk.current_1(action[e], tkk)
+        cur = tk.current_1(x[X_ACTION], tkk)
         T0 = x[X_T]
         ex_prev = _excursion(x, fm.r)
         T1, xi1, y, joule = S.step_env_1(T0, x[X_XI], x[X_Q:X_Q + ny].copy(), cur, tkk.dt_s, n_sub,
@@ -155,9 +160,9 @@ def env_step(P, Pe, X, XI, action, obs, out):
                 status = NON_FINITE
         ex = _excursion(x, fm.r)
         F = S.tendon_force_1(fo.delta0 - ex, xi1, fo)[0]
-        o = out[e]
+        o = x[X_OUT:]
         bi = XI[e]
-        tk.advance_1(tkk, x[X_BOOK:], bi, ex_prev, T0, ex, F, T1, joule, o)
+        tk.advance_1(tkk, x[X_BOOK:X_ACTION], bi, ex_prev, T0, ex, F, T1, joule, o)
         terminated = o[tk.O_TERMINATED] > 0.5
         o[tk.O_TRUNCATED] = 1.0 if (not terminated and bi[tk.I_EP_STEPS] * tkk.dt_s >= tkk.max_episode_s - 1e-9) \
             else 0.0
@@ -181,16 +186,24 @@ def env_observe(P, Pe, X, XI, idx, obs):
 class Buffers(NamedTuple):
     """The preallocated arrays of a batch of envs (:func:`views` gives State / Book views)."""
 
-    X: np.ndarray        # (B, N_X) float: state and book floats
+    X: np.ndarray        # (B, N_X) float: state, book floats, action, outputs
     XI: np.ndarray       # (B, 3) int: book ints
-    action: np.ndarray   # (B,) float
+    action: np.ndarray   # (B,) float, a view of X[:, X_ACTION]
     obs: np.ndarray      # (B, N_OBS) float32
-    out: np.ndarray      # (B, len(task.OUTPUTS)) float
+    out: np.ndarray      # (B, len(task.OUTPUTS)) float, a view of X[:, X_OUT:]
+
+    def __reduce__(self):  # pickle X once and rebuild the views
+        return _buffers, (self.X, self.XI, self.obs)
+
+
+def _buffers(X: np.ndarray, XI: np.ndarray, obs: np.ndarray) -> Buffers:
+    return Buffers(X, XI, X[:, X_ACTION], obs, X[:, X_OUT:])
 
 
 def new_buffers(B: int) -> Buffers:
-    return Buffers(np.zeros((B, N_X)), np.zeros((B, len(tk.BOOK_INT)), dtype=np.int64), np.zeros(B),
-                   np.zeros((B, N_OBS), dtype=np.float32), np.full((B, len(tk.OUTPUTS)), np.nan))
+    X = np.zeros((B, N_X))
+    X[:, X_OUT:] = np.nan
+    return _buffers(X, np.zeros((B, len(tk.BOOK_INT)), dtype=np.int64), np.zeros((B, N_OBS), dtype=np.float32))
 
 
 def views(buf: Buffers) -> tuple[S.State, tk.Book]:
@@ -198,7 +211,7 @@ def views(buf: Buffers) -> tuple[S.State, tk.Book]:
     X = buf.X
     state = S.State(T_K=X[:, X_T], xi=X[:, X_XI], q=X[:, X_Q:X_Q + 3], qd=X[:, X_QD:X_QD + 3],
                     theta_v=X[:, X_THV:X_THV + 3])
-    return state, tk.book_views(X[:, X_BOOK:], buf.XI)
+    return state, tk.book_views(X[:, X_BOOK:X_ACTION], buf.XI)
 
 
 def put_envs(buf: Buffers, idx, state: S.State) -> None:
@@ -207,7 +220,7 @@ def put_envs(buf: Buffers, idx, state: S.State) -> None:
     for name in S.State._fields:
         getattr(st, name)[idx] = np.asarray(getattr(state, name), dtype=float).reshape(getattr(st, name)[idx].shape)
     bf, bi = tk.book_rows(tk.new_book(len(idx), np.asarray(state.T_K, dtype=float).reshape(-1)))
-    buf.X[idx, X_BOOK:] = bf
+    buf.X[idx, X_BOOK:X_ACTION] = bf
     buf.XI[idx] = bi
 
 

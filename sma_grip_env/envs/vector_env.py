@@ -134,7 +134,7 @@ class SMAGripVectorEnv(VectorEnv):
         if a.size != self.num_envs:
             raise ValueError(f"expected {self.num_envs} action value(s), got shape {np.shape(actions)}")
         buf.action[:] = a
-        status = K.env_step(self._P, self._Pe, buf.X, buf.XI, buf.action, buf.obs, buf.out)
+        status = K.env_step(self._P, self._Pe, buf.X, buf.XI, buf.obs)
         if status:
             if status == K.BAD_ACTION:
                 raise ValueError(f"action must be finite, got {np.asarray(actions).tolist()}")
