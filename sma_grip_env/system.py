@@ -39,7 +39,7 @@ from .physics import coil as coil_force
 from .physics import finger as fg
 from .physics import kinetics as kn
 from .physics import thermal
-from .physics._jit import njit
+from .physics._jit import njit, njit_inline
 
 
 @dataclass(frozen=True)
@@ -172,7 +172,7 @@ def with_parameter_sets(model: Model, presets_params: list[ModelParams]) -> Mode
 
 
 # ------------------------------------------------------------------ coil force
-@njit
+@njit_inline
 def tendon_force_1(delta, xi, fo):
     """Tendon force F(delta, xi) >= 0 with dF/d(delta) and dF/d(xi).
 
@@ -208,7 +208,7 @@ def tendon_force_of_excursion_1(excursion, xi, fo):
 
 
 # ------------------------------------------------------------------ finger ODE
-@njit
+@njit_inline
 def _solve3(M, b0, b1, b2):
     """x = M^-1 b for a 3x3 M given as a row-order 9-tuple (Cramer's rule; M is the SPD
     mass matrix of :func:`physics.finger.mass_matrix_entries`)."""

@@ -127,7 +127,7 @@ def tendon_excursion(theta, fm: FingerModel):
 
 
 # ---------------------------------------------------------------- dynamics
-@njit
+@njit_inline
 def mass_matrix_entries(q0, q1, q2, fm):
     """M(q) of :func:`mass_matrix_1` as a 9-tuple in row order (no array: the hot path
     solves with it directly)."""
@@ -172,7 +172,7 @@ def gravity_1(q, fm):
 MAXWELL_FLOW_CAP = 30.0  # |(theta - theta_v) / phi| is capped here (sinh(30) ~ 5e12: flow is instant)
 
 
-@njit
+@njit_inline
 def maxwell_rate_1(strain, tau, phi):
     """Flow rate of the SLS Maxwell dashpot and its slope, for strain = theta - theta_v.
 
@@ -190,7 +190,7 @@ def maxwell_rate_1(strain, tau, phi):
     return phi / tau * math.sinh(u), math.cosh(u) / tau
 
 
-@njit
+@njit_inline
 def inv3_entries(m):
     """Inverse of a 3x3 matrix given as a row-order 9-tuple, by the adjugate, as a 9-tuple
     (the mass matrix is SPD, never singular)."""

@@ -25,7 +25,7 @@ from typing import NamedTuple
 import numpy as np
 
 from . import kinetics as kn
-from ._jit import njit
+from ._jit import njit, njit_inline
 
 STEFAN_BOLTZMANN = 5.670374419e-8  # W/(m^2 K^4)
 G_ACCEL = 9.81  # m/s^2, buoyancy in natural convection
@@ -118,7 +118,7 @@ def churchill_chu_h_1(T, T_amb, d):
     return Nu * k / d
 
 
-@njit
+@njit_inline
 def conductance_1(th, e, T):
     """Heat-loss conductance G(T) = (h_conv(T) + h_rad(T)) A, so that loss = G (T - T_amb)."""
     if th.conv_mode == 0:
@@ -132,7 +132,7 @@ def conductance_1(th, e, T):
     return h * th.A[e]
 
 
-@njit
+@njit_inline
 def resistance_1(th, e, xi):
     """R: constant (Table 4.2) or mixed by phase, R_M + xi (R_A - R_M) (Dynalloy resistivities)."""
     if th.res_mode == 0:
@@ -140,7 +140,7 @@ def resistance_1(th, e, xi):
     return th.R_M[e] + xi * (th.R_A[e] - th.R_M[e])
 
 
-@njit
+@njit_inline
 def closed_form_1(th, e, T, i, h):
     """Exact step of m c dT/dt = i^2 R - h A (T - T_amb) at constant i (constant R, h)."""
     G = th.h_const[e] * th.A[e]
@@ -148,7 +148,7 @@ def closed_form_1(th, e, T, i, h):
     return T_ss + (T - T_ss) * math.exp(-G * h / th.mc[e])
 
 
-@njit
+@njit_inline
 def _solve_enthalpy_1(E, xi_prev, C, mL, As, Af, Ms, Mf):
     """Solve C T + mL xi(T) = E, xi(T) = clip(xi_prev, xi_h(T), xi_c(T)): f is continuous
     and strictly increasing and xi in [0, 1] brackets the root in [(E - mL)/C, E/C];
@@ -178,14 +178,14 @@ def _solve_enthalpy_1(E, xi_prev, C, mL, As, Af, Ms, Mf):
     return T, kn.update_xi_1(xi_prev, T, As, Af, Ms, Mf)
 
 
-@njit
+@njit_inline
 def _enthalpy_trapezoid_1(kin, e, T, xi, h, mc, mL, Ta, P, G):
     C = mc + 0.5 * h * G
     E = mc * T + mL * xi + h * P - 0.5 * h * G * (T - Ta) + 0.5 * h * G * Ta
     return _solve_enthalpy_1(E, xi, C, mL, kin.As[e], kin.Af[e], kin.Ms[e], kin.Mf[e])
 
 
-@njit
+@njit_inline
 def enthalpy_step_1(th, kin, e, T, xi, i, h):
     """Trapezoidal step of the enthalpy balance with hysteretic kinetics.
 
