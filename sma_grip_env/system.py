@@ -243,17 +243,17 @@ def finger_rhs(t, y, xi_a, xi_b, t_a, h, fm, fo, coriolis, relax):
         t1 -= fm.K_relax[1] * (th1 - y[7])
         t2 -= fm.K_relax[2] * (th2 - y[8])
     Ka, Bd, mu = fm.K_abs, fm.B, fm.mu
-    r0 = t0 - t1 - (Ka[0, 0] * q0 + Ka[0, 1] * q1 + Ka[0, 2] * q2) - (Bd[0, 0] * v0 + Bd[0, 1] * v1 + Bd[0, 2] * v2) \
+    r0 = t0 - t1 - (Ka[0][0] * q0 + Ka[0][1] * q1 + Ka[0][2] * q2) - (Bd[0][0] * v0 + Bd[0][1] * v1 + Bd[0][2] * v2) \
         - fm.grav[0] * math.cos(q0)
-    r1 = t1 - t2 - (Ka[1, 0] * q0 + Ka[1, 1] * q1 + Ka[1, 2] * q2) - (Bd[1, 0] * v0 + Bd[1, 1] * v1 + Bd[1, 2] * v2) \
+    r1 = t1 - t2 - (Ka[1][0] * q0 + Ka[1][1] * q1 + Ka[1][2] * q2) - (Bd[1][0] * v0 + Bd[1][1] * v1 + Bd[1][2] * v2) \
         - fm.grav[1] * math.cos(q1)
-    r2 = t2 - (Ka[2, 0] * q0 + Ka[2, 1] * q1 + Ka[2, 2] * q2) - (Bd[2, 0] * v0 + Bd[2, 1] * v1 + Bd[2, 2] * v2) \
+    r2 = t2 - (Ka[2][0] * q0 + Ka[2][1] * q1 + Ka[2][2] * q2) - (Bd[2][0] * v0 + Bd[2][1] * v1 + Bd[2][2] * v2) \
         - fm.grav[2] * math.cos(q2)
     s01, s02, s12 = math.sin(q0 - q1), math.sin(q0 - q2), math.sin(q1 - q2)
     if coriolis:
-        r0 -= mu[0, 1] * s01 * v1 * v1 + mu[0, 2] * s02 * v2 * v2
-        r1 -= -mu[1, 0] * s01 * v0 * v0 + mu[1, 2] * s12 * v2 * v2
-        r2 -= -mu[2, 0] * s02 * v0 * v0 - mu[2, 1] * s12 * v1 * v1
+        r0 -= mu[0][1] * s01 * v1 * v1 + mu[0][2] * s02 * v2 * v2
+        r1 -= -mu[1][0] * s01 * v0 * v0 + mu[1][2] * s12 * v2 * v2
+        r2 -= -mu[2][0] * s02 * v0 * v0 - mu[2][1] * s12 * v1 * v1
     a0, a1, a2 = _solve3(fg.mass_matrix_entries(q0, q1, q2, fm), r0, r1, r2)
     out = np.empty(y.shape[0])
     out[0], out[1], out[2] = v0, v1, v2
@@ -289,12 +289,12 @@ def finger_jac(t, y, xi_a, xi_b, t_a, h, fm, fo, coriolis, relax):
     Ka = fm.K_abs
     # Kq = K_abs + dF s s^T + A^T diag(Kr) A, the last tridiagonal:
     # (Kr0 + Kr1, -Kr1, 0; -Kr1, Kr1 + Kr2, -Kr2; 0, -Kr2, Kr2)
-    Kq = ((Ka[0, 0] + dF * sv[0] * sv[0]) + (Kr[0] + Kr[1]), (Ka[0, 1] + dF * sv[0] * sv[1]) - Kr[1],
-          Ka[0, 2] + dF * sv[0] * sv[2],
-          (Ka[1, 0] + dF * sv[1] * sv[0]) - Kr[1], (Ka[1, 1] + dF * sv[1] * sv[1]) + (Kr[1] + Kr[2]),
-          (Ka[1, 2] + dF * sv[1] * sv[2]) - Kr[2],
-          Ka[2, 0] + dF * sv[2] * sv[0], (Ka[2, 1] + dF * sv[2] * sv[1]) - Kr[2],
-          (Ka[2, 2] + dF * sv[2] * sv[2]) + Kr[2])
+    Kq = ((Ka[0][0] + dF * sv[0] * sv[0]) + (Kr[0] + Kr[1]), (Ka[0][1] + dF * sv[0] * sv[1]) - Kr[1],
+          Ka[0][2] + dF * sv[0] * sv[2],
+          (Ka[1][0] + dF * sv[1] * sv[0]) - Kr[1], (Ka[1][1] + dF * sv[1] * sv[1]) + (Kr[1] + Kr[2]),
+          (Ka[1][2] + dF * sv[1] * sv[2]) - Kr[2],
+          Ka[2][0] + dF * sv[2] * sv[0], (Ka[2][1] + dF * sv[2] * sv[1]) - Kr[2],
+          (Ka[2][2] + dF * sv[2] * sv[2]) + Kr[2])
     Minv = fg.inv3_entries(fg.mass_matrix_entries(q[0], q[1], q[2], fm))
     Bd = fm.B
     J = np.zeros((n, n))
@@ -305,7 +305,7 @@ def finger_jac(t, y, xi_a, xi_b, t_a, h, fm, fo, coriolis, relax):
             b = 0.0
             for j in range(3):
                 a += Minv[3 * i + j] * Kq[3 * j + k]
-                b += Minv[3 * i + j] * Bd[j, k]
+                b += Minv[3 * i + j] * Bd[j][k]
             J[3 + i, k] = -a
             J[3 + i, 3 + k] = -b
     if relax:
@@ -383,9 +383,10 @@ def _step_kernel(T, xi, Y, current, dt, n_sub, th, kin, fm, fo, dynamic, method,
     """Advance every env of the batch by one control step (in place); joule[e] gets the
     electrical energy sum_k i^2 R(xi_k) h of the step."""
     per_env = th.T_amb.shape[0] > 1
+    fs = fg.scalar_model(fm)
     for e in range(T.shape[0]):
         T[e], xi[e], Y[e], joule[e] = step_env_1(T[e], xi[e], Y[e].copy(), current[e], dt, n_sub, e if per_env else 0,
-                                                 th, kin, fm, fo, dynamic, method, coriolis, relax, linear)
+                                                 th, kin, fs, fo, dynamic, method, coriolis, relax, linear)
 
 
 def n_substeps(dt_s: float, model: Model) -> int:
@@ -465,9 +466,10 @@ def equilibrium_theta(xi, model: Model, theta0=None):
 
 @njit
 def _hold_xi_kernel(y, xi, n, h, method, fm, fo, coriolis, relax):
+    fs = fg.scalar_model(fm)
     for k in range(n):
         y = step_by_method(method, finger_rhs, finger_jac, finger_dfdt, k * h, y, h,
-                           (xi, xi, k * h, h, fm, fo, coriolis, relax))
+                           (xi, xi, k * h, h, fs, fo, coriolis, relax))
     return y
 
 

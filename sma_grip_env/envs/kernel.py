@@ -42,9 +42,7 @@ X_OUT = X_ACTION + 1
 N_X = X_OUT + len(tk.OUTPUTS)
 
 # shared parameters: finger, force law, task, flags, then the force table
-_FINGER = (("l", 3), ("x1", 1), ("K", 3), ("r", 3), ("mu", 9), ("J", 3), ("grav", 3), ("K_abs", 9), ("B", 9),
-           ("K_relax", 3), ("tau_relax", 1), ("flow_angle", 1))
-N_FINGER = sum(n for _, n in _FINGER)
+N_FINGER = sum(n for _, n in fg.FLAT_FIELDS)
 P_FORCE = N_FINGER                      # model, delta0, k, delta_max, grid0, dgrid
 P_TASK = P_FORCE + 6
 P_FLAGS = P_TASK + len(tk.TaskK._fields)  # n_sub, dynamic, method, coriolis, relax, linear
@@ -63,7 +61,7 @@ def pack_shared(task: tk.Task, dt: float | None = None) -> np.ndarray:
     m = task.model
     fm, fo, sc = m.finger, m.force, m.scene
     dt = task.config.dt_s if dt is None else dt
-    parts = [np.asarray(getattr(fm, name), dtype=float).reshape(n) for name, n in _FINGER]
+    parts = [fg.flatten(fm)]
     parts.append(np.array([fo.model, fo.delta0, fo.k, fo.delta_max, fo.grid0, fo.dgrid], dtype=float))
     parts.append(np.array(tk.task_k(task, dt), dtype=float))
     parts.append(np.array([S.n_substeps(dt, m), sc.finger_dynamics, METHODS[sc.integrator], sc.coriolis, m.relax,
@@ -83,19 +81,9 @@ def pack_env(th: thermal.ThermalK, kin: thermal.KineticsK) -> np.ndarray:
 
 @njit
 def _unpack(P, Pe):
-    """Rebuild the kernel tuples (ThermalK, KineticsK, FingerModel, ForceK, TaskK) from the packed arrays."""
-    o = 0
-    l = P[o:o + 3]
-    x1 = P[o + 3]
-    K = P[o + 4:o + 7]
-    r = P[o + 7:o + 10]
-    mu = P[o + 10:o + 19].reshape((3, 3))
-    J = P[o + 19:o + 22]
-    grav = P[o + 22:o + 25]
-    K_abs = P[o + 25:o + 34].reshape((3, 3))
-    Bd = P[o + 34:o + 43].reshape((3, 3))
-    K_relax = P[o + 43:o + 46]
-    fm = fg.FingerModel(l, x1, K, r, mu, J, grav, K_abs, Bd, K_relax, P[o + 46], P[o + 47])
+    """Rebuild the kernel tuples (ThermalK, KineticsK, FingerModel, ForceK, TaskK) from the packed arrays
+    (the FingerModel in its tuple form, :func:`physics.finger.scalar_model_from_flat`)."""
+    fm = fg.scalar_model_from_flat(P, 0)
     f = P_FORCE
     fo = S.ForceK(int(P[f]), P[f + 1], P[f + 2], P[f + 3], P[f + 4], P[f + 5], P[P_TABLE:])
     t = P_TASK

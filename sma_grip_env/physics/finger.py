@@ -51,6 +51,51 @@ class FingerModel(NamedTuple):
     flow_angle: float      # Eyring flow angle of the Maxwell dashpot, rad (0 = linear dashpot)
 
 
+@njit
+def _t3(a, o):
+    return (a[o], a[o + 1], a[o + 2])
+
+
+@njit
+def _t33(a, o):
+    return (_t3(a, o), _t3(a, o + 3), _t3(a, o + 6))
+
+
+@njit
+def scalar_model_from_flat(P, o):
+    """A FingerModel of float tuples (3x3 matrices as row tuples) from the flat layout
+    l, x1, K, r, mu, J, grav, K_abs, B, K_relax, tau_relax, flow_angle starting at P[o].
+
+    The compiled equations index the model as ``fm.r[i]`` and ``fm.mu[j][k]``, so they run
+    on this form and on the array form alike; the tuple form holds no arrays, so passing it
+    through compiled calls costs no reference counting (the hot path uses it)."""
+    return FingerModel(_t3(P, o), P[o + 3], _t3(P, o + 4), _t3(P, o + 7), _t33(P, o + 10), _t3(P, o + 19),
+                       _t3(P, o + 22), _t33(P, o + 25), _t33(P, o + 34), _t3(P, o + 43), P[o + 46], P[o + 47])
+
+
+FLAT_FIELDS = (("l", 3), ("x1", 1), ("K", 3), ("r", 3), ("mu", 9), ("J", 3), ("grav", 3), ("K_abs", 9), ("B", 9),
+               ("K_relax", 3), ("tau_relax", 1), ("flow_angle", 1))
+"""The flat layout of :func:`flatten` / :func:`scalar_model_from_flat` (field, length)."""
+
+
+def flatten(fm: FingerModel) -> np.ndarray:
+    """The model's numbers in the :data:`FLAT_FIELDS` layout."""
+    return np.concatenate([np.asarray(getattr(fm, name), dtype=float).reshape(n) for name, n in FLAT_FIELDS])
+
+
+@njit
+def _t33_2d(a):
+    return ((a[0, 0], a[0, 1], a[0, 2]), (a[1, 0], a[1, 1], a[1, 2]), (a[2, 0], a[2, 1], a[2, 2]))
+
+
+@njit
+def scalar_model(fm):
+    """The tuple form of an array FingerModel (see :func:`scalar_model_from_flat`); compiled
+    kernels that receive the array form convert once at entry."""
+    return FingerModel(_t3(fm.l, 0), fm.x1, _t3(fm.K, 0), _t3(fm.r, 0), _t33_2d(fm.mu), _t3(fm.J, 0), _t3(fm.grav, 0),
+                       _t33_2d(fm.K_abs), _t33_2d(fm.B), _t3(fm.K_relax, 0), fm.tau_relax, fm.flow_angle)
+
+
 def build_finger_model(fp, gravity: bool = True) -> FingerModel:
     """Collect the derived arrays of a FingerParams (pure; cache the result)."""
     l = fp.l_m
@@ -134,9 +179,9 @@ def mass_matrix_entries(q0, q1, q2, fm):
     mu, J = fm.mu, fm.J
     # cos is even (and exactly so in IEEE libms: cos(-x) == cos(x)), so cos(q_k - q_j) = cos(q_j - q_k)
     c01, c02, c12 = math.cos(q0 - q1), math.cos(q0 - q2), math.cos(q1 - q2)
-    return (mu[0, 0] + J[0], mu[0, 1] * c01, mu[0, 2] * c02,
-            mu[1, 0] * c01, mu[1, 1] + J[1], mu[1, 2] * c12,
-            mu[2, 0] * c02, mu[2, 1] * c12, mu[2, 2] + J[2])
+    return (mu[0][0] + J[0], mu[0][1] * c01, mu[0][2] * c02,
+            mu[1][0] * c01, mu[1][1] + J[1], mu[1][2] * c12,
+            mu[2][0] * c02, mu[2][1] * c12, mu[2][2] + J[2])
 
 
 @njit
@@ -156,7 +201,7 @@ def coriolis_1(q, qd, fm):
     c = np.zeros(3)
     for j in range(3):
         for k in range(3):
-            c[j] += fm.mu[j, k] * math.sin(q[j] - q[k]) * qd[k] * qd[k]
+            c[j] += fm.mu[j][k] * math.sin(q[j] - q[k]) * qd[k] * qd[k]
     return c
 
 
