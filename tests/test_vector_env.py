@@ -251,6 +251,43 @@ def test_vector_bad_inputs():
             SMAGripVectorEnv(num_envs=2, **kwargs)
 
 
+@pytest.mark.parametrize("preset", ["thesis", "default"])
+def test_parallel_step_equals_serial_step(preset):
+    """The threaded step (prange over envs) gives exactly the serial step's results, across
+    randomized parameters and autoresets; bad actions are rejected the same way."""
+    kw = _kwargs(preset, True)
+    runs = {}
+    for parallel in (False, True):
+        venv = SMAGripVectorEnv(num_envs=7, parallel=parallel, **kw)
+        assert venv.parallel is parallel
+        obs, _ = venv.reset(seed=5)
+        rng = np.random.default_rng(5)
+        out = [obs]
+        n_done = 0
+        for _ in range(150):
+            obs, rew, term, trunc, info = venv.step(_actions(rng, 7))
+            out += [obs, rew, term, trunc, info["cost"], info["temperature_C"]]
+            n_done += int(np.sum(term | trunc))
+        runs[parallel] = out
+        assert n_done >= 7  # the run crosses autoresets
+        with pytest.raises(ValueError, match="finite"):
+            venv.step(np.full((7, 1), np.nan, dtype=np.float32))
+    for u, v in zip(runs[False], runs[True]):
+        assert np.array_equal(u, v)
+
+
+def test_parallel_default_and_validation(monkeypatch):
+    from sma_grip_env.envs import vector_env as ve
+
+    assert SMAGripVectorEnv(num_envs=2, scene="fast").parallel is False
+    monkeypatch.setattr(ve, "_usable_cpus", lambda: 2)
+    assert SMAGripVectorEnv(num_envs=ve.PARALLEL_MIN_ENVS, scene="fast").parallel is True
+    monkeypatch.setattr(ve, "_usable_cpus", lambda: 1)
+    assert SMAGripVectorEnv(num_envs=ve.PARALLEL_MIN_ENVS, scene="fast").parallel is False
+    with pytest.raises(ValueError, match="parallel"):
+        SMAGripVectorEnv(num_envs=2, parallel="yes")
+
+
 def test_vector_env_pickles():
     venv = SMAGripVectorEnv(num_envs=2, scene="fast", randomization=True, max_episode_s=0.2)
     venv.reset(seed=3)

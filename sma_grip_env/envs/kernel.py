@@ -27,7 +27,7 @@ from ..integrators import METHODS
 from ..params import KELVIN_OFFSET
 from ..physics import finger as fg
 from ..physics import thermal
-from ..physics._jit import njit
+from ..physics._jit import njit, njit_inline, njit_parallel, prange
 from . import task as tk
 from .observation import N_OBS, observe_1
 
@@ -101,6 +101,59 @@ def _excursion(x, r):
     return r[0] * x[X_Q] + r[1] * (x[X_Q + 1] - x[X_Q]) + r[2] * (x[X_Q + 2] - x[X_Q + 1])
 
 
+@njit_inline
+def _env_step_one(e, P, Pe, X, XI, obs, th, kin, fm, fo, tkk):
+    """Env ``e`` of :func:`env_step`; returns :data:`OK` or :data:`NON_FINITE`."""
+    g = P_FLAGS
+    n_sub = int(P[g])
+    dynamic = P[g + 1] > 0.5
+    method = int(P[g + 2])
+    coriolis = P[g + 3] > 0.5
+    relax = P[g + 4] > 0.5
+    linear = P[g + 5] > 0.5
+    ny = 9 if relax else 6
+    x = X[e]
+    cur = tk.current_1(x[X_ACTION], tkk)
+    T0 = x[X_T]
+    ex_prev = _excursion(x, fm.r)
+    T1, xi1, y, joule = S.step_env_1(T0, x[X_XI], x[X_Q:X_Q + ny].copy(), cur, tkk.dt_s, n_sub,
+                                     e if Pe.shape[0] > 1 else 0, th, kin, fm, fo, dynamic, method, coriolis, relax,
+                                     linear)
+    x[X_T] = T1
+    x[X_XI] = xi1
+    for j in range(ny):
+        x[X_Q + j] = y[j]
+    if not relax:
+        x[X_THV] = y[0]
+        x[X_THV + 1] = y[1] - y[0]
+        x[X_THV + 2] = y[2] - y[1]
+    status = OK
+    for j in range(N_STATE):
+        if not math.isfinite(x[j]):
+            status = NON_FINITE
+    ex = _excursion(x, fm.r)
+    F = S.tendon_force_1(fo.delta0 - ex, xi1, fo)[0]
+    o = x[X_OUT:]
+    bi = XI[e]
+    tk.advance_1(tkk, x[X_BOOK:X_ACTION], bi, ex_prev, T0, ex, F, T1, joule, o)
+    terminated = o[tk.O_TERMINATED] > 0.5
+    o[tk.O_TRUNCATED] = 1.0 if (not terminated and bi[tk.I_EP_STEPS] * tkk.dt_s >= tkk.max_episode_s - 1e-9) \
+        else 0.0
+    o[tk.O_CURRENT] = cur
+    o[tk.O_TEMPERATURE_C] = T1 - KELVIN_OFFSET
+    observe_1(T1, xi1, x[X_Q], x[X_Q + 1], x[X_Q + 2], x[X_QD], x[X_QD + 1], x[X_QD + 2], bi[tk.I_PHASE],
+              x[X_BOOK + tk.B_T_PHASE], tkk, fm, fo, obs[e])
+    return status
+
+
+@njit
+def _actions_finite(X):
+    for e in range(X.shape[0]):
+        if not math.isfinite(X[e, X_ACTION]):
+            return False
+    return True
+
+
 @njit
 def env_step(P, Pe, X, XI, obs):
     """Advance every env of the batch by one control step, in place.
@@ -112,53 +165,35 @@ def env_step(P, Pe, X, XI, obs):
     Returns :data:`OK`; :data:`BAD_ACTION` (nothing advanced) if an action is not finite;
     :data:`NON_FINITE` if the simulation produced a non-finite state.
     """
-    B = X.shape[0]
-    for e in range(B):
-        if not math.isfinite(X[e, X_ACTION]):
-            return BAD_ACTION
+    if not _actions_finite(X):
+        return BAD_ACTION
     th, kin, fm, fo, tkk = _unpack(P, Pe)
-    g = P_FLAGS
-    n_sub = int(P[g])
-    dynamic = P[g + 1] > 0.5
-    method = int(P[g + 2])
-    coriolis = P[g + 3] > 0.5
-    relax = P[g + 4] > 0.5
-    linear = P[g + 5] > 0.5
-    ny = 9 if relax else 6
-    per_env = Pe.shape[0] > 1
     status = OK
-    for e in range(B):
-        x = X[e]
-        cur = tk.current_1(x[X_ACTION], tkk)
-        T0 = x[X_T]
-        ex_prev = _excursion(x, fm.r)
-        T1, xi1, y, joule = S.step_env_1(T0, x[X_XI], x[X_Q:X_Q + ny].copy(), cur, tkk.dt_s, n_sub,
-                                         e if per_env else 0, th, kin, fm, fo, dynamic, method, coriolis, relax,
-                                         linear)
-        x[X_T] = T1
-        x[X_XI] = xi1
-        for j in range(ny):
-            x[X_Q + j] = y[j]
-        if not relax:
-            x[X_THV] = y[0]
-            x[X_THV + 1] = y[1] - y[0]
-            x[X_THV + 2] = y[2] - y[1]
-        for j in range(N_STATE):
-            if not math.isfinite(x[j]):
-                status = NON_FINITE
-        ex = _excursion(x, fm.r)
-        F = S.tendon_force_1(fo.delta0 - ex, xi1, fo)[0]
-        o = x[X_OUT:]
-        bi = XI[e]
-        tk.advance_1(tkk, x[X_BOOK:X_ACTION], bi, ex_prev, T0, ex, F, T1, joule, o)
-        terminated = o[tk.O_TERMINATED] > 0.5
-        o[tk.O_TRUNCATED] = 1.0 if (not terminated and bi[tk.I_EP_STEPS] * tkk.dt_s >= tkk.max_episode_s - 1e-9) \
-            else 0.0
-        o[tk.O_CURRENT] = cur
-        o[tk.O_TEMPERATURE_C] = T1 - KELVIN_OFFSET
-        observe_1(T1, xi1, x[X_Q], x[X_Q + 1], x[X_Q + 2], x[X_QD], x[X_QD + 1], x[X_QD + 2], bi[tk.I_PHASE],
-                  x[X_BOOK + tk.B_T_PHASE], tkk, fm, fo, obs[e])
+    for e in range(X.shape[0]):
+        if _env_step_one(e, P, Pe, X, XI, obs, th, kin, fm, fo, tkk) != OK:
+            status = NON_FINITE
     return status
+
+
+@njit
+def _env_step_at(e, P, Pe, X, XI, obs):
+    th, kin, fm, fo, tkk = _unpack(P, Pe)
+    return _env_step_one(e, P, Pe, X, XI, obs, th, kin, fm, fo, tkk)
+
+
+@njit_parallel
+def env_step_parallel(P, Pe, X, XI, obs):
+    """:func:`env_step` with the envs spread over numba's threads (``prange``): the same
+    per-env function, and the envs are independent, so the results are identical. (Each
+    env unpacks the parameters itself: numba's parfor lowering fails on the parameter
+    tuples captured by the loop body.)"""
+    if not _actions_finite(X):
+        return BAD_ACTION
+    n_bad = 0
+    for e in prange(X.shape[0]):
+        if _env_step_at(np.int64(e), P, Pe, X, XI, obs) != OK:
+            n_bad += 1
+    return NON_FINITE if n_bad > 0 else OK
 
 
 @njit

@@ -10,10 +10,15 @@ the new episode, and ``info["final_obs"]`` / ``info["final_info"]`` (with masks
 ``info["_final_obs"]``, ``info["_final_info"]``) hold the last observation and info of
 the finished episode. Seeding: ``reset(seed=s)`` seeds sub-env i with ``s + i``, which
 makes sub-env i identical to ``SMAGripEnv`` reset with seed ``s + i``.
+
+Threads: with ``parallel=True`` (default: from :data:`PARALLEL_MIN_ENVS` envs up, when
+the process may use more than one CPU) the step spreads the envs over numba's threads
+(``NUMBA_NUM_THREADS``); the results are identical to the serial step.
 """
 
 from __future__ import annotations
 
+import os
 from typing import Any
 
 import numpy as np
@@ -28,15 +33,33 @@ from . import kernel as K
 from . import task as tk
 from .observation import OBS_HIGH, OBS_LOW
 
+PARALLEL_MIN_ENVS = 256
+"""From this many envs up the step spreads them over numba's threads by default (below it,
+thread start-up costs more than it saves)."""
+
+
+def _usable_cpus() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
+
+
 class SMAGripVectorEnv(VectorEnv):
     """Batched SMAGrip (see :class:`~sma_grip_env.envs.grip_env.SMAGripEnv` for the task)."""
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 50, "autoreset_mode": AutoresetMode.SAME_STEP}
 
-    def __init__(self, num_envs: int = 1, render_mode: str | None = None, **kwargs: Any) -> None:
+    def __init__(self, num_envs: int = 1, render_mode: str | None = None, parallel: bool | None = None,
+                 **kwargs: Any) -> None:
         if not (isinstance(num_envs, int) and num_envs >= 1):
             raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
+        if parallel not in (None, True, False):
+            raise ValueError(f"parallel must be True, False or None (auto), got {parallel!r}")
         kwargs.pop("max_episode_steps", None)
+        # the step runs its envs over numba's threads when asked, or (auto) from
+        # PARALLEL_MIN_ENVS envs up when this process may use more than one CPU
+        self.parallel = bool(num_envs >= PARALLEL_MIN_ENVS and _usable_cpus() > 1) if parallel is None else parallel
         self.config = tk.TaskConfig.from_kwargs(**kwargs)
         self.num_envs = num_envs
         self.render_mode = render_mode
@@ -134,7 +157,7 @@ class SMAGripVectorEnv(VectorEnv):
         if a.size != self.num_envs:
             raise ValueError(f"expected {self.num_envs} action value(s), got shape {np.shape(actions)}")
         buf.action[:] = a
-        status = K.env_step(self._P, self._Pe, buf.X, buf.XI, buf.obs)
+        status = (K.env_step_parallel if self.parallel else K.env_step)(self._P, self._Pe, buf.X, buf.XI, buf.obs)
         if status:
             if status == K.BAD_ACTION:
                 raise ValueError(f"action must be finite, got {np.asarray(actions).tolist()}")

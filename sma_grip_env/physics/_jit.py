@@ -36,3 +36,8 @@ njit = nb.njit(cache=True, nogil=True)
 # solvers) are inlined into their callers, so that the function arguments resolve at
 # compile time and the callers stay cacheable.
 njit_inline = nb.njit(cache=True, nogil=True, inline="always")
+
+# Batch drivers whose items are independent (the vector env's step) run their loop with
+# ``prange`` over numba's threads.
+njit_parallel = nb.njit(cache=True, nogil=True, parallel=True)
+prange = nb.prange
