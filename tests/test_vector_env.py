@@ -280,9 +280,9 @@ def test_parallel_default_and_validation(monkeypatch):
     from sma_grip_env.envs import vector_env as ve
 
     assert SMAGripVectorEnv(num_envs=2, scene="fast").parallel is False
-    monkeypatch.setattr(ve, "_usable_cpus", lambda: 2)
+    monkeypatch.setattr(ve, "usable_cpus", lambda: 2)
     assert SMAGripVectorEnv(num_envs=ve.PARALLEL_MIN_ENVS, scene="fast").parallel is True
-    monkeypatch.setattr(ve, "_usable_cpus", lambda: 1)
+    monkeypatch.setattr(ve, "usable_cpus", lambda: 1)
     assert SMAGripVectorEnv(num_envs=ve.PARALLEL_MIN_ENVS, scene="fast").parallel is False
     with pytest.raises(ValueError, match="parallel"):
         SMAGripVectorEnv(num_envs=2, parallel="yes")

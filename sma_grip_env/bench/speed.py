@@ -3,6 +3,9 @@
 Ratios (ours / peer) are what the targets are stated in: the default scene's single env
 >= 0.5x CartPole-v1, the vector env >= 0.2x vectorized CartPole at 1024 envs. Actions are
 pre-sampled so that only ``step`` is timed; episodes that end are reset (not timed apart).
+The vector env is timed with its serial step and, where the process may use more than one
+CPU, with its threaded step (``threads=`` in the row name; vectorized CartPole is one
+thread of numpy).
 """
 
 from __future__ import annotations
@@ -12,9 +15,11 @@ from pathlib import Path
 from dataclasses import dataclass
 
 import gymnasium as gym
+import numba
 import numpy as np
 
 import sma_grip_env  # noqa: F401  (registers the envs)
+from sma_grip_env.envs.vector_env import PARALLEL_MIN_ENVS, usable_cpus
 
 
 @dataclass(frozen=True)
@@ -69,9 +74,14 @@ def run(steps: int = 3000, vector_steps: int = 100, scenes=("full", "fast", "qua
     for n in vector_sizes:
         cv = _vector_rate(gym.make_vec("CartPole-v1", num_envs=n, vectorization_mode="vector_entry_point"),
                           max(vector_steps, 1000))
-        ours = _vector_rate(gym.make_vec("sma_grip_env:SMAGrip-v0", num_envs=n, vectorization_mode="vector_entry_point"),
-                            vector_steps)
-        rows.append(SpeedRow("SMAGrip-v0 vector scene=full", n, ours, "CartPole-v1 vector", cv))
+        # the serial step, and the threaded one where this process may use more than one CPU
+        modes = [False] + ([True] if n >= PARALLEL_MIN_ENVS and usable_cpus() > 1 else [])
+        for parallel in modes:
+            venv = gym.make_vec("sma_grip_env:SMAGrip-v0", num_envs=n, vectorization_mode="vector_entry_point",
+                                parallel=parallel)
+            threads = numba.get_num_threads() if parallel else 1
+            rows.append(SpeedRow(f"SMAGrip-v0 vector scene=full threads={threads}", n,
+                                 _vector_rate(venv, vector_steps), "CartPole-v1 vector", cv))
     return rows
 
 

@@ -38,7 +38,7 @@ PARALLEL_MIN_ENVS = 256
 thread start-up costs more than it saves)."""
 
 
-def _usable_cpus() -> int:
+def usable_cpus() -> int:
     try:
         return len(os.sched_getaffinity(0))
     except AttributeError:  # not on Linux
@@ -59,7 +59,7 @@ class SMAGripVectorEnv(VectorEnv):
         kwargs.pop("max_episode_steps", None)
         # the step runs its envs over numba's threads when asked, or (auto) from
         # PARALLEL_MIN_ENVS envs up when this process may use more than one CPU
-        self.parallel = bool(num_envs >= PARALLEL_MIN_ENVS and _usable_cpus() > 1) if parallel is None else parallel
+        self.parallel = bool(num_envs >= PARALLEL_MIN_ENVS and usable_cpus() > 1) if parallel is None else parallel
         self.config = tk.TaskConfig.from_kwargs(**kwargs)
         self.num_envs = num_envs
         self.render_mode = render_mode
