@@ -11,7 +11,7 @@ from sma_grip_env.bench import speed
 def test_speed_rows_and_table(monkeypatch):
     monkeypatch.setattr(speed, "PARALLEL_MIN_ENVS", 4)
     monkeypatch.setattr(speed, "usable_cpus", lambda: 2)
-    rows = speed.run(steps=30, vector_steps=2, scenes=("fast",), vector_sizes=(4,))
+    rows = speed.run(steps=30, vector_steps=2, scenes=("fast",), vector_sizes=(4,), repeats=2)
     names = [r.name for r in rows]
     assert names[:2] == ["Pendulum-v1", "SMAGrip-v0 scene=fast"]
     assert names[2] == "SMAGrip-v0 vector scene=full threads=1"
@@ -23,5 +23,6 @@ def test_speed_rows_and_table(monkeypatch):
 
 
 def test_speed_cli_rejects_bad_counts():
-    with pytest.raises(ValueError, match="steps"):
-        speed.main(["--steps", "0"])
+    for bad in (["--steps", "0"], ["--repeats", "0"]):
+        with pytest.raises(ValueError, match="repeats"):
+            speed.main(bad)
