@@ -11,18 +11,33 @@ from sma_grip_env.bench import speed
 def test_speed_rows_and_table(monkeypatch):
     monkeypatch.setattr(speed, "PARALLEL_MIN_ENVS", 4)
     monkeypatch.setattr(speed, "usable_cpus", lambda: 2)
-    rows = speed.run(steps=30, vector_steps=2, scenes=("fast",), vector_sizes=(4,), repeats=2)
+    rows = speed.run(steps=30, vector_steps=2, scenes=("fast",), vector_sizes=(4,), rounds=3)
     names = [r.name for r in rows]
     assert names[:2] == ["Pendulum-v1", "SMAGrip-v0 scene=fast"]
     assert names[2] == "SMAGrip-v0 vector scene=full threads=1"
     assert names[3].startswith("SMAGrip-v0 vector scene=full threads=")  # the threaded step
-    assert all(r.env_steps_per_s > 0 and r.ratio == r.env_steps_per_s / r.peer_env_steps_per_s for r in rows)
+    assert all(r.env_steps_per_s > 0 and r.peer_env_steps_per_s > 0 for r in rows)
+    assert all(r.ratio_min <= r.ratio <= r.ratio_max for r in rows)
     assert [r.peer for r in rows] == ["CartPole-v1"] * 2 + ["CartPole-v1 vector"] * 2
     table = speed.markdown(rows)
-    assert table.count("\n") == len(rows) + 1 and "| ratio |" in table
+    assert table.count("\n") == len(rows) + 1 and "ratio (median of rounds)" in table
+
+
+def test_paired_ratio_is_the_median_of_per_round_ratios():
+    class Seq:  # a timer that returns given rates in turn
+        def __init__(self, rates):
+            self.rates = iter(rates)
+
+        def rate(self):
+            return next(self.rates)
+
+    # the peer slows down 2x in round 2; the subject with it: per-round ratio stays 0.5
+    rows = speed._paired(Seq([100.0, 50.0, 100.0]), "peer", [("x", 1, Seq([50.0, 25.0, 50.0]))], rounds=3)
+    assert rows[0].ratio == rows[0].ratio_min == rows[0].ratio_max == 0.5
+    assert rows[0].env_steps_per_s == 50.0 and rows[0].peer_env_steps_per_s == 100.0
 
 
 def test_speed_cli_rejects_bad_counts():
-    for bad in (["--steps", "0"], ["--repeats", "0"]):
-        with pytest.raises(ValueError, match="repeats"):
+    for bad in (["--steps", "0"], ["--rounds", "0"]):
+        with pytest.raises(ValueError, match="rounds"):
             speed.main(bad)

@@ -3,6 +3,12 @@
 Ratios (ours / peer) are what the targets are stated in: the default scene's single env
 >= 0.5x CartPole-v1, the vector env >= 0.2x vectorized CartPole at 1024 envs. Actions are
 pre-sampled so that only ``step`` is timed; episodes that end are reset (not timed apart).
+
+Paired rounds: this machine's speed drifts by tens of percent between seconds (a shared
+virtual machine), so every round times one pass of the peer and, right after it, one pass
+of each env compared with it; a row's ratio is the median over rounds of the per-round
+ratio (with its smallest and largest), its rates the medians of the passes.
+
 The vector env is timed with its serial step and, where the process may use more than one
 CPU, with its threaded step (``threads=`` in the row name; vectorized CartPole is one
 thread of numpy).
@@ -11,8 +17,8 @@ thread of numpy).
 from __future__ import annotations
 
 import time
-from pathlib import Path
 from dataclasses import dataclass
+from pathlib import Path
 
 import gymnasium as gym
 import numba
@@ -26,76 +32,98 @@ from sma_grip_env.envs.vector_env import PARALLEL_MIN_ENVS, usable_cpus
 class SpeedRow:
     name: str
     num_envs: int
-    env_steps_per_s: float
+    env_steps_per_s: float       # median over rounds
     peer: str
-    peer_env_steps_per_s: float
+    peer_env_steps_per_s: float  # median over rounds
+    ratio: float                 # median over rounds of the per-round ratio
+    ratio_min: float
+    ratio_max: float
 
-    @property
-    def ratio(self) -> float:
-        return self.env_steps_per_s / self.peer_env_steps_per_s
 
+class _Single:
+    """One single env with its pre-sampled actions; :meth:`rate` times one pass."""
 
-def _single_rate(env: gym.Env, steps: int, repeats: int, seed: int = 0) -> float:
-    env.reset(seed=seed)
-    env.action_space.seed(seed)
-    actions = [env.action_space.sample() for _ in range(steps)]
-    for a in actions[: min(50, steps)]:  # warm-up (and numba compilation)
-        if any(env.step(a)[2:4]):
-            env.reset()
-    rates = []
-    for _ in range(repeats):
+    def __init__(self, env: gym.Env, steps: int, seed: int = 0) -> None:
+        self.env, self.seed = env, seed
         env.reset(seed=seed)
+        env.action_space.seed(seed)
+        self.actions = [env.action_space.sample() for _ in range(steps)]
+        for a in self.actions[: min(50, steps)]:  # warm-up (and numba compilation)
+            if any(env.step(a)[2:4]):
+                env.reset()
+
+    def rate(self) -> float:
+        env = self.env
+        env.reset(seed=self.seed)
         t0 = time.perf_counter()
-        for a in actions:
+        for a in self.actions:
             _, _, term, trunc, _ = env.step(a)
             if term or trunc:
                 env.reset()
-        rates.append(steps / (time.perf_counter() - t0))
-    return float(np.median(rates))
+        return len(self.actions) / (time.perf_counter() - t0)
 
 
-def _vector_rate(venv, steps: int, repeats: int, seed: int = 0) -> float:
-    venv.reset(seed=seed)
-    venv.action_space.seed(seed)
-    actions = [venv.action_space.sample() for _ in range(steps)]
-    venv.step(actions[0])
-    rates = []
-    for _ in range(repeats):
+class _Vector:
+    """One vector env (autoresetting) with its pre-sampled batched actions."""
+
+    def __init__(self, venv, steps: int, seed: int = 0) -> None:
+        self.venv = venv
+        venv.reset(seed=seed)
+        venv.action_space.seed(seed)
+        self.actions = [venv.action_space.sample() for _ in range(steps)]
+        venv.step(self.actions[0])  # warm-up (and numba compilation)
+
+    def rate(self) -> float:
         t0 = time.perf_counter()
-        for a in actions:
-            venv.step(a)
-        rates.append(steps * venv.num_envs / (time.perf_counter() - t0))
-    return float(np.median(rates))
+        for a in self.actions:
+            self.venv.step(a)
+        return len(self.actions) * self.venv.num_envs / (time.perf_counter() - t0)
+
+
+def _paired(peer, peer_name: str, subjects: list[tuple[str, int, object]], rounds: int) -> list[SpeedRow]:
+    """Rows for ``subjects`` (name, num_envs, timer) against ``peer``, timed in paired rounds."""
+    peer_rates, rates = [], {name: [] for name, _, _ in subjects}
+    for _ in range(rounds):
+        peer_rates.append(peer.rate())
+        for name, _, timer in subjects:
+            rates[name].append(timer.rate())
+    peer_rates = np.array(peer_rates)
+    rows = []
+    for name, n, _ in subjects:
+        r = np.array(rates[name])
+        ratios = r / peer_rates
+        rows.append(SpeedRow(name, n, float(np.median(r)), peer_name, float(np.median(peer_rates)),
+                             float(np.median(ratios)), float(ratios.min()), float(ratios.max())))
+    return rows
 
 
 def run(steps: int = 20000, vector_steps: int = 100, scenes=("full", "fast", "quasistatic"),
-        vector_sizes=(64, 1024), repeats: int = 5) -> list[SpeedRow]:
-    """Every rate is the median over ``repeats`` timed passes over the same pre-sampled actions."""
-    rows: list[SpeedRow] = []
-    cart = _single_rate(gym.make("CartPole-v1"), max(steps, 20000), repeats)
-    pend = _single_rate(gym.make("Pendulum-v1"), max(steps, 20000), repeats)
-    rows.append(SpeedRow("Pendulum-v1", 1, pend, "CartPole-v1", cart))
-    for sc in scenes:
-        rate = _single_rate(gym.make("sma_grip_env:SMAGrip-v0", scene=sc), steps, repeats)
-        rows.append(SpeedRow(f"SMAGrip-v0 scene={sc}", 1, rate, "CartPole-v1", cart))
+        vector_sizes=(64, 1024), rounds: int = 9) -> list[SpeedRow]:
+    cart = _Single(gym.make("CartPole-v1"), max(steps, 20000))
+    singles = [("Pendulum-v1", 1, _Single(gym.make("Pendulum-v1"), max(steps, 20000)))]
+    singles += [(f"SMAGrip-v0 scene={sc}", 1, _Single(gym.make("sma_grip_env:SMAGrip-v0", scene=sc), steps))
+                for sc in scenes]
+    rows = _paired(cart, "CartPole-v1", singles, rounds)
     for n in vector_sizes:
-        cv = _vector_rate(gym.make_vec("CartPole-v1", num_envs=n, vectorization_mode="vector_entry_point"),
-                          max(vector_steps, 1000), repeats)
+        cv = _Vector(gym.make_vec("CartPole-v1", num_envs=n, vectorization_mode="vector_entry_point"),
+                     max(vector_steps, 1000))
         # the serial step, and the threaded one where this process may use more than one CPU
         modes = [False] + ([True] if n >= PARALLEL_MIN_ENVS and usable_cpus() > 1 else [])
+        ours = []
         for parallel in modes:
             venv = gym.make_vec("sma_grip_env:SMAGrip-v0", num_envs=n, vectorization_mode="vector_entry_point",
                                 parallel=parallel)
             threads = numba.get_num_threads() if parallel else 1
-            rows.append(SpeedRow(f"SMAGrip-v0 vector scene=full threads={threads}", n,
-                                 _vector_rate(venv, vector_steps, repeats), "CartPole-v1 vector", cv))
+            ours.append((f"SMAGrip-v0 vector scene=full threads={threads}", n, _Vector(venv, vector_steps)))
+        rows += _paired(cv, "CartPole-v1 vector", ours, rounds)
     return rows
 
 
 def markdown(rows: list[SpeedRow]) -> str:
-    out = ["| env | envs | env-steps/s | peer | peer env-steps/s | ratio |", "|---|---:|---:|---|---:|---:|"]
+    out = ["| env | envs | env-steps/s | peer | peer env-steps/s | ratio (median of rounds) | ratio min–max |",
+           "|---|---:|---:|---|---:|---:|---:|"]
     out += [f"| {r.name} | {r.num_envs} | {r.env_steps_per_s:,.0f} | {r.peer} | {r.peer_env_steps_per_s:,.0f} | "
-            f"{r.ratio:.4f} |" for r in rows]
+            f"{r.ratio:.4f} | {r.ratio_min:.4f}–{r.ratio_max:.4f} |" for r in rows]
     return "\n".join(out)
 
 
@@ -105,12 +133,12 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="sma-grip bench speed", description=__doc__.splitlines()[0])
     p.add_argument("--steps", type=int, default=20000, help="timed single-env steps per env and pass")
     p.add_argument("--vector-steps", type=int, default=100, help="timed batched steps per vector env and pass")
-    p.add_argument("--repeats", type=int, default=5, help="timed passes; each rate is their median")
+    p.add_argument("--rounds", type=int, default=9, help="paired rounds (peer pass, then each env's pass)")
     p.add_argument("--markdown", default=None, help="also write the table to this file")
     a = p.parse_args(argv)
-    if a.steps < 1 or a.vector_steps < 1 or a.repeats < 1:
-        raise ValueError("--steps, --vector-steps and --repeats must be >= 1")
-    table = markdown(run(steps=a.steps, vector_steps=a.vector_steps, repeats=a.repeats))
+    if a.steps < 1 or a.vector_steps < 1 or a.rounds < 1:
+        raise ValueError("--steps, --vector-steps and --rounds must be >= 1")
+    table = markdown(run(steps=a.steps, vector_steps=a.vector_steps, rounds=a.rounds))
     print(table)
     if a.markdown:
         Path(a.markdown).write_text(table + "\n")
