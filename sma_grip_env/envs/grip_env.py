@@ -98,6 +98,12 @@ class SMAGripEnv(gym.Env):
     austenitic equilibrium for elastic flexures — the calibrated hysteretic flexures only
     creep toward theirs), so they are reachable for every preset and randomization.
 
+    The native vector env (``gymnasium.make_vec("sma_grip_env:SMAGrip-v0", num_envs=N,
+    vectorization_mode="vector_entry_point", ...)``, :class:`~sma_grip_env.envs.vector_env.SMAGripVectorEnv`)
+    takes the same arguments, plus ``parallel=None|True|False``: spread the envs over
+    numba's threads (default: from 256 envs up when more than one CPU is usable; the
+    results are identical either way).
+
     ## References
 
     A. Tangestanian, "Design of a shape memory alloy coil actuated robotic finger with
