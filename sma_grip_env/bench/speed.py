@@ -82,15 +82,15 @@ class _Vector:
 
 def _paired(peer, peer_name: str, subjects: list[tuple[str, int, object]], rounds: int) -> list[SpeedRow]:
     """Rows for ``subjects`` (name, num_envs, timer) against ``peer``, timed in paired rounds."""
-    peer_rates, rates = [], {name: [] for name, _, _ in subjects}
+    peer_rates, rates = [], [[] for _ in subjects]
     for _ in range(rounds):
         peer_rates.append(peer.rate())
-        for name, _, timer in subjects:
-            rates[name].append(timer.rate())
+        for j, (_, _, timer) in enumerate(subjects):
+            rates[j].append(timer.rate())
     peer_rates = np.array(peer_rates)
     rows = []
-    for name, n, _ in subjects:
-        r = np.array(rates[name])
+    for (name, n, _), r in zip(subjects, rates):
+        r = np.array(r)
         ratios = r / peer_rates
         rows.append(SpeedRow(name, n, float(np.median(r)), peer_name, float(np.median(peer_rates)),
                              float(np.median(ratios)), float(ratios.min()), float(ratios.max())))
@@ -108,7 +108,8 @@ def run(steps: int = 20000, vector_steps: int = 100, scenes=("full", "fast", "qu
         cv = _Vector(gym.make_vec("CartPole-v1", num_envs=n, vectorization_mode="vector_entry_point"),
                      max(vector_steps, 1000))
         # the serial step, and the threaded one where this process may use more than one CPU
-        modes = [False] + ([True] if n >= PARALLEL_MIN_ENVS and usable_cpus() > 1 else [])
+        modes = [False] + ([True] if n >= PARALLEL_MIN_ENVS and usable_cpus() > 1 and numba.get_num_threads() > 1
+                           else [])
         ours = []
         for parallel in modes:
             venv = gym.make_vec("sma_grip_env:SMAGrip-v0", num_envs=n, vectorization_mode="vector_entry_point",
