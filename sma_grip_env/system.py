@@ -369,7 +369,9 @@ def step_env_1(Te, xe, y, i, dt, n_sub, p, th, kin, fm, fo, dynamic, method, cor
         xe = x1
     if not dynamic:
         th0 = np.array([y[0], y[1] - y[0], y[2] - y[1]])
-        theta = fg.static_equilibrium_1(tendon_force_of_excursion_1, (xe, fo), th0, fm)
+        theta, ok = fg.static_equilibrium_status_1(tendon_force_of_excursion_1, (xe, fo), th0, fm)
+        if not ok:
+            theta[:] = np.nan  # reported as a non-finite state
         y = y.copy()
         y[0] = theta[0]
         y[1] = theta[0] + theta[1]

@@ -9,7 +9,7 @@ from sma_grip_env.bench import speed
 
 
 def test_speed_rows_and_table(monkeypatch):
-    monkeypatch.setattr(speed, "PARALLEL_MIN_ENVS", 4)
+    monkeypatch.setattr(speed, "THREADED_MIN_ENVS", 4)
     monkeypatch.setattr(speed, "usable_cpus", lambda: 2)
     monkeypatch.setattr(speed.numba, "get_num_threads", lambda: 2)
     rows = speed.run(steps=30, vector_steps=2, scenes=("fast",), vector_sizes=(4,), rounds=3)

@@ -404,3 +404,20 @@ def test_coriolis_equals_printed_eq_4_30(q):
     qd = np.array([4.0, -9.0, 13.0])
     np.testing.assert_allclose(fg.coriolis(q, qd, fm), _thesis_eq_4_30(q, qd), rtol=1e-12, atol=1e-18)
     assert np.max(np.abs(_thesis_eq_4_24_to_4_26_velocity_terms(q, qd) - _thesis_eq_4_30(q, qd))) > 1e-6
+
+
+@pytest.mark.parametrize("preset", ["thesis", "default"])
+def test_tuple_form_of_the_finger_model_holds_the_same_numbers(preset):
+    """The compiled kernels run on the tuple form (from the env's flat parameter array or
+    converted from the array form): both must equal the array model field by field."""
+    from sma_grip_env.params.presets import load_preset
+
+    fm = S.build_model(load_preset(preset).params).finger
+    flat = fg.flatten(fm)
+    assert flat.size == sum(n for _, n in fg.FLAT_FIELDS)
+    for tup in (fg.scalar_model(fm), fg.scalar_model_from_flat(np.concatenate([[7.0], flat]), 1)):
+        for name in fm._fields:
+            np.testing.assert_array_equal(np.asarray(getattr(tup, name)), np.asarray(getattr(fm, name)), err_msg=name)
+    # and the equations give the same numbers on either form
+    q = np.array([0.3, 0.7, 1.2])
+    assert fg.mass_matrix_1(q, fm).tolist() == fg.mass_matrix_1(q, fg.scalar_model(fm)).tolist()

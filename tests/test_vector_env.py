@@ -251,41 +251,60 @@ def test_vector_bad_inputs():
             SMAGripVectorEnv(num_envs=2, **kwargs)
 
 
-@pytest.mark.parametrize("preset", ["thesis", "default"])
-def test_parallel_step_equals_serial_step(preset):
-    """The threaded step (prange over envs) gives exactly the serial step's results, across
-    randomized parameters and autoresets; bad actions are rejected the same way."""
-    kw = _kwargs(preset, True)
+@pytest.mark.parametrize("preset, scene", [("thesis", "fast"), ("default", "full"), ("default", "quasistatic")])
+def test_parallel_step_equals_serial_step(preset, scene):
+    """The threaded step (prange over envs) gives exactly the serial step's results — every
+    state and book byte, observation, reward, flag and info — across randomized parameters
+    and autoresets; bad actions are rejected the same way, nothing advanced."""
+    kw = _kwargs(preset, True, scene=scene)
     runs = {}
     for parallel in (False, True):
         venv = SMAGripVectorEnv(num_envs=7, parallel=parallel, **kw)
         assert venv.parallel is parallel
         obs, _ = venv.reset(seed=5)
         rng = np.random.default_rng(5)
-        out = [obs]
-        n_done = 0
+        out = [obs.tobytes()]
+        n_done = n_cycles = 0
         for _ in range(150):
             obs, rew, term, trunc, info = venv.step(_actions(rng, 7))
-            out += [obs, rew, term, trunc, info["cost"], info["temperature_C"]]
+            out += [obs.tobytes(), rew.tobytes(), term.tobytes(), trunc.tobytes(), venv._buf.X.tobytes(),
+                    venv._buf.XI.tobytes(), repr(sorted((k, repr(v)) for k, v in info.items()))]
             n_done += int(np.sum(term | trunc))
+            n_cycles += int(np.sum(info.get("_cycle", 0)))
         runs[parallel] = out
         assert n_done >= 7  # the run crosses autoresets
+        before = venv._buf.X.copy()
+        bad = np.zeros((7, 1), dtype=np.float32)
+        bad[4] = np.nan
         with pytest.raises(ValueError, match="finite"):
-            venv.step(np.full((7, 1), np.nan, dtype=np.float32))
-    for u, v in zip(runs[False], runs[True]):
-        assert np.array_equal(u, v)
+            venv.step(bad)
+        from sma_grip_env.envs import kernel as K
+
+        for cols in (slice(0, K.X_ACTION), slice(K.X_OUT, None)):  # all but the action just written
+            assert np.array_equal(venv._buf.X[:, cols], before[:, cols], equal_nan=True)
+    assert runs[False] == runs[True]
 
 
-def test_parallel_default_and_validation(monkeypatch):
-    from sma_grip_env.envs import vector_env as ve
+def test_failed_solve_is_a_non_finite_state_serial_and_threaded():
+    """A sub-env whose quasi-static equilibrium solve fails (a NaN state) raises the env's
+    non-finite error, serial and threaded alike, whichever thread steps it (an exception on
+    a worker thread of the threaded step would be lost, so the kernels never raise)."""
+    from sma_grip_env.envs import kernel as K
 
-    assert SMAGripVectorEnv(num_envs=2, scene="fast").parallel is False
-    monkeypatch.setattr(ve, "usable_cpus", lambda: 2)
-    assert SMAGripVectorEnv(num_envs=ve.PARALLEL_MIN_ENVS, scene="fast").parallel is True
-    monkeypatch.setattr(ve, "usable_cpus", lambda: 1)
-    assert SMAGripVectorEnv(num_envs=ve.PARALLEL_MIN_ENVS, scene="fast").parallel is False
-    with pytest.raises(ValueError, match="parallel"):
-        SMAGripVectorEnv(num_envs=2, parallel="yes")
+    for parallel in (False, True):
+        for k in range(4):
+            venv = SMAGripVectorEnv(num_envs=4, scene="quasistatic", parallel=parallel)
+            venv.reset(seed=0)
+            venv._buf.X[k, K.X_Q] = np.nan
+            with pytest.raises(FloatingPointError, match="non-finite"):
+                venv.step(np.zeros((4, 1), dtype=np.float32))
+
+
+def test_parallel_validation():
+    assert SMAGripVectorEnv(num_envs=2, scene="fast").parallel is False  # opt-in
+    for bad in ("yes", 1, None):
+        with pytest.raises(ValueError, match="parallel"):
+            SMAGripVectorEnv(num_envs=2, parallel=bad)
 
 
 def test_vector_env_pickles():

@@ -9,13 +9,14 @@ virtual machine), so every round times one pass of the peer and, right after it,
 of each env compared with it; a row's ratio is the median over rounds of the per-round
 ratio (with its smallest and largest), its rates the medians of the passes.
 
-The vector env is timed with its serial step and, where the process may use more than one
-CPU, with its threaded step (``threads=`` in the row name; vectorized CartPole is one
-thread of numpy).
+The vector env is timed with its serial step and, from :data:`THREADED_MIN_ENVS` envs up
+where the process may use more than one CPU, with its threaded step (``parallel=True``;
+``threads=`` in the row name; vectorized CartPole is one thread of numpy).
 """
 
 from __future__ import annotations
 
+import os
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -25,7 +26,16 @@ import numba
 import numpy as np
 
 import sma_grip_env  # noqa: F401  (registers the envs)
-from sma_grip_env.envs.vector_env import PARALLEL_MIN_ENVS, usable_cpus
+
+THREADED_MIN_ENVS = 256
+"""The vector env's threaded step (``parallel=True``) is timed from this many envs up."""
+
+
+def usable_cpus() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
 
 
 @dataclass(frozen=True)
@@ -99,16 +109,16 @@ def _paired(peer, peer_name: str, subjects: list[tuple[str, int, object]], round
 
 def run(steps: int = 20000, vector_steps: int = 100, scenes=("full", "fast", "quasistatic"),
         vector_sizes=(64, 1024), rounds: int = 9) -> list[SpeedRow]:
-    cart = _Single(gym.make("CartPole-v1"), max(steps, 20000))
-    singles = [("Pendulum-v1", 1, _Single(gym.make("Pendulum-v1"), max(steps, 20000)))]
+    cart = _Single(gym.make("CartPole-v1"), steps)
+    singles = [("Pendulum-v1", 1, _Single(gym.make("Pendulum-v1"), steps))]
     singles += [(f"SMAGrip-v0 scene={sc}", 1, _Single(gym.make("sma_grip_env:SMAGrip-v0", scene=sc), steps))
                 for sc in scenes]
     rows = _paired(cart, "CartPole-v1", singles, rounds)
     for n in vector_sizes:
         cv = _Vector(gym.make_vec("CartPole-v1", num_envs=n, vectorization_mode="vector_entry_point"),
-                     max(vector_steps, 1000))
+                     10 * vector_steps)  # ~1/10 of our pass: long enough to time
         # the serial step, and the threaded one where this process may use more than one CPU
-        modes = [False] + ([True] if n >= PARALLEL_MIN_ENVS and usable_cpus() > 1 and numba.get_num_threads() > 1
+        modes = [False] + ([True] if n >= THREADED_MIN_ENVS and usable_cpus() > 1 and numba.get_num_threads() > 1
                            else [])
         ours = []
         for parallel in modes:

@@ -100,9 +100,8 @@ class SMAGripEnv(gym.Env):
 
     The native vector env (``gymnasium.make_vec("sma_grip_env:SMAGrip-v0", num_envs=N,
     vectorization_mode="vector_entry_point", ...)``, :class:`~sma_grip_env.envs.vector_env.SMAGripVectorEnv`)
-    takes the same arguments, plus ``parallel=None|True|False``: spread the envs over
-    numba's threads (default: from 256 envs up when more than one CPU is usable; the
-    results are identical either way).
+    takes the same arguments, plus ``parallel=False|True``: spread the envs over numba's
+    threads (opt-in; identical results; see its module docstring for the fork caveat).
 
     ## References
 

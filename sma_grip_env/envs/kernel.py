@@ -11,8 +11,10 @@ the whole batch.
 A numba call pays for every argument it unboxes (a NamedTuple of arrays costs as much as
 all its arrays), so the parameters reach the kernel flattened into two float arrays
 (:func:`pack_shared`: finger, force law, task, scene flags; :func:`pack_env`: one row of
-thermal and kinetics parameters per parameter set) and the state lives in two arrays
-(:class:`Buffers`), with NamedTuple views for Python (:func:`views`).
+thermal and kinetics parameters per parameter set) and each env's state, book, action and
+outputs live in one float row and one int row (:class:`Buffers`), with NamedTuple views for
+Python (:func:`views`). :func:`env_step_parallel` is the same step over numba's threads
+(the vector env's ``parallel=True``).
 """
 
 from __future__ import annotations
@@ -52,7 +54,7 @@ P_TABLE = P_FLAGS + 6
 _TH_FLOATS = tuple(f for f in thermal.ThermalK._fields if f not in ("conv_mode", "res_mode"))
 N_ENV_PARAMS = len(_TH_FLOATS) + 2 + len(thermal.KineticsK._fields)
 
-# status codes of env_step
+# status codes of env_step / env_step_parallel
 OK, BAD_ACTION, NON_FINITE = 0, 1, 2
 
 
@@ -184,9 +186,10 @@ def _env_step_at(e, P, Pe, X, XI, obs):
 @njit_parallel
 def env_step_parallel(P, Pe, X, XI, obs):
     """:func:`env_step` with the envs spread over numba's threads (``prange``): the same
-    per-env function, and the envs are independent, so the results are identical. (Each
-    env unpacks the parameters itself: numba's parfor lowering fails on the parameter
-    tuples captured by the loop body.)"""
+    per-env function on independent envs, so the same results. Nothing on this path raises
+    (an exception on a worker thread would be lost): a failed solve is a non-finite state,
+    :data:`NON_FINITE`. (Each env unpacks the parameters itself: numba's parfor lowering
+    fails on the parameter tuples captured by the loop body.)"""
     if not _actions_finite(X):
         return BAD_ACTION
     n_bad = 0

@@ -234,7 +234,8 @@ I_PHASE, I_CYCLE, I_EP_STEPS = range(len(BOOK_INT))
 # per-cycle metrics (info["cycle"]) in this order
 METRICS = ("close_latency_s", "open_latency_s", "cycle_time_s", "peak_temperature_C", "time_above_T_max_s",
            "energy_J", "grip_force_N", "held_fraction")
-# one output row per env and step: reward, cost, flags, then the metrics (valid where cycle_done)
+# one output row per env and step: reward, cost, flags, current, temperature, episode cost, the new
+# phase, then the cycle metrics (valid where cycle_done)
 OUTPUTS = ("reward", "cost", "terminated", "truncated", "cycle_done", "current_A", "temperature_C", "episode_cost",
            "phase", *METRICS)
 O_REWARD, O_COST, O_TERMINATED, O_TRUNCATED, O_CYCLE_DONE, O_CURRENT, O_TEMPERATURE_C, O_EPISODE_COST, O_PHASE = range(9)

@@ -11,14 +11,18 @@ the new episode, and ``info["final_obs"]`` / ``info["final_info"]`` (with masks
 the finished episode. Seeding: ``reset(seed=s)`` seeds sub-env i with ``s + i``, which
 makes sub-env i identical to ``SMAGripEnv`` reset with seed ``s + i``.
 
-Threads: with ``parallel=True`` (default: from :data:`PARALLEL_MIN_ENVS` envs up, when
-the process may use more than one CPU) the step spreads the envs over numba's threads
-(``NUMBA_NUM_THREADS``); the results are identical to the serial step.
+Threads: ``parallel=True`` (opt-in) spreads the envs over numba's threads
+(``NUMBA_NUM_THREADS``) with the same per-env function; the results are identical to the
+serial step (a failed solve in a sub-env is a non-finite state either way). Worth
+it from a few hundred envs on a machine with idle cores. Caveats of numba's threading layer:
+with GNU OpenMP (numba's default layer where TBB is not installed) a process that forks
+after a threaded step dies in the child when the child steps threaded too (use the spawn or
+forkserver start methods, as SB3's SubprocVecEnv does, or ``NUMBA_THREADING_LAYER=workqueue``),
+and beside torch two OpenMP thread pools share the cores.
 """
 
 from __future__ import annotations
 
-import os
 from typing import Any
 
 import numpy as np
@@ -33,33 +37,19 @@ from . import kernel as K
 from . import task as tk
 from .observation import OBS_HIGH, OBS_LOW
 
-PARALLEL_MIN_ENVS = 256
-"""From this many envs up the step spreads them over numba's threads by default (below it,
-thread start-up costs more than it saves)."""
-
-
-def usable_cpus() -> int:
-    try:
-        return len(os.sched_getaffinity(0))
-    except AttributeError:  # not on Linux
-        return os.cpu_count() or 1
-
-
 class SMAGripVectorEnv(VectorEnv):
     """Batched SMAGrip (see :class:`~sma_grip_env.envs.grip_env.SMAGripEnv` for the task)."""
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 50, "autoreset_mode": AutoresetMode.SAME_STEP}
 
-    def __init__(self, num_envs: int = 1, render_mode: str | None = None, parallel: bool | None = None,
+    def __init__(self, num_envs: int = 1, render_mode: str | None = None, parallel: bool = False,
                  **kwargs: Any) -> None:
         if not (isinstance(num_envs, int) and num_envs >= 1):
             raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
-        if parallel not in (None, True, False):
-            raise ValueError(f"parallel must be True, False or None (auto), got {parallel!r}")
+        if not isinstance(parallel, bool):
+            raise ValueError(f"parallel must be True or False, got {parallel!r}")
         kwargs.pop("max_episode_steps", None)
-        # the step runs its envs over numba's threads when asked, or (auto) from
-        # PARALLEL_MIN_ENVS envs up when this process may use more than one CPU
-        self.parallel = bool(num_envs >= PARALLEL_MIN_ENVS and usable_cpus() > 1) if parallel is None else parallel
+        self.parallel = parallel  # step the envs over numba's threads (see the module docstring)
         self.config = tk.TaskConfig.from_kwargs(**kwargs)
         self.num_envs = num_envs
         self.render_mode = render_mode

@@ -3,7 +3,9 @@
 They take a right-hand side and never know about SMAs. ``f``, ``jac`` and ``dfdt`` are
 numba-compiled functions of ``(t, y, *args)`` (``args`` a tuple) returning dy/dt (n,),
 an approximation of df/dy (n, n), and the explicit time derivative df/dt (n,); ``y`` is
-one state vector (batches loop over these steppers inside compiled code).
+one state vector (batches loop over these steppers inside compiled code). Each call of
+``f``, ``jac`` and ``dfdt`` must return a **fresh array** that it does not keep: the
+steppers overwrite them in place (e.g. never return ``y`` itself or a cached matrix).
 
 * :func:`euler_step`, :func:`rk4_step` — explicit; conditionally stable.
 * :func:`ros2_step` — the two-stage Rosenbrock-W method ROS2 of Verwer, Spee, Blom &
@@ -60,7 +62,8 @@ def _lu_factor_inplace(M):
 
 @njit
 def lu_solve_factored(LU, piv, b):
-    """x = A^-1 b from :func:`lu_factor_small` (the same operations as eliminating b with A)."""
+    """x = A^-1 b from :func:`lu_factor_small` (for finite b, the same result as eliminating b
+    with A: zero multipliers are applied, not skipped)."""
     return _lu_solve_inplace(LU, piv, b.copy())
 
 

@@ -32,9 +32,10 @@ if not os.environ.get("NUMBA_CACHE_DIR"):
 
 njit = nb.njit(cache=True, nogil=True)
 
-# Functions that take other compiled functions as arguments (generic integrators,
-# solvers) are inlined into their callers, so that the function arguments resolve at
-# compile time and the callers stay cacheable.
+# Inlined into their callers: functions that take other compiled functions as arguments
+# (generic integrators, solvers), so that the function arguments resolve at compile time
+# and the callers stay cacheable; and small leaf equations on the hot path, because numba
+# reference-counts every array an argument holds at every call that is not inlined.
 njit_inline = nb.njit(cache=True, nogil=True, inline="always")
 
 # Batch drivers whose items are independent (the vector env's step) run their loop with

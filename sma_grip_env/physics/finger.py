@@ -321,8 +321,20 @@ def static_equilibrium_1(force_fn, fargs, theta0, fm, tol=1e-12, max_iter=60):
 
     Solves K theta + dU_g/dtheta = r F(Delta(theta)) by Newton's method, where the
     compiled ``force_fn(excursion_m, *fargs) -> (F_N, dF/d(excursion))`` is the tendon
-    force law (relaxed flexures: the Maxwell branch carries no static load).
+    force law (relaxed flexures: the Maxwell branch carries no static load). Raises
+    RuntimeError if Newton does not converge or meets a non-finite value.
     """
+    theta, ok = static_equilibrium_status_1(force_fn, fargs, theta0, fm, tol, max_iter)
+    if not ok:
+        raise RuntimeError("static_equilibrium_1 did not converge (or met a non-finite value)")
+    return theta
+
+
+@njit_inline
+def static_equilibrium_status_1(force_fn, fargs, theta0, fm, tol=1e-12, max_iter=60):
+    """:func:`static_equilibrium_1` without raising: returns (theta, converged). The env
+    kernels use it (an exception on a worker thread of the threaded vector step would be
+    lost) and turn a failure into a non-finite state."""
     theta = theta0.copy()
     jac = np.empty((3, 3))
     res = np.empty(3)
@@ -346,11 +358,17 @@ def static_equilibrium_1(force_fn, fargs, theta0, fm, tol=1e-12, max_iter=60):
                     dg += ds[j]
                 jac[i, k] = dg - fm.r[i] * fm.r[k] * dF
             jac[i, i] += fm.K[i]
+        for i in range(3):
+            if not math.isfinite(res[i]):
+                return theta, False
+            for k in range(3):
+                if not math.isfinite(jac[i, k]):
+                    return theta, False
         step = np.linalg.solve(jac, res)
         theta -= step
         if np.max(np.abs(step)) < tol:
-            return theta
-    raise RuntimeError("static_equilibrium_1 did not converge")
+            return theta, True
+    return theta, False
 
 
 @njit
