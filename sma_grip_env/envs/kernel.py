@@ -82,9 +82,10 @@ def pack_env(th: thermal.ThermalK, kin: thermal.KineticsK) -> np.ndarray:
 
 
 @njit
-def _unpack(P, Pe):
-    """Rebuild the kernel tuples (ThermalK, KineticsK, FingerModel, ForceK, TaskK) from the packed arrays
-    (the FingerModel in its tuple form, :func:`physics.finger.scalar_model_from_flat`)."""
+def _unpack(P):
+    """Rebuild the shared kernel tuples (FingerModel, ForceK, TaskK) from the packed array (the
+    FingerModel in its tuple form, :func:`physics.finger.scalar_model_from_flat`); each env's
+    ThermalK / KineticsK come from :func:`_param_row`."""
     fm = fg.scalar_model_from_flat(P, 0)
     f = P_FORCE
     fo = S.ForceK(int(P[f]), P[f + 1], P[f + 2], P[f + 3], P[f + 4], P[f + 5], P[P_TABLE:])
@@ -92,10 +93,18 @@ def _unpack(P, Pe):
     tkk = tk.TaskK(P[t], P[t + 1], P[t + 2], P[t + 3], P[t + 4], P[t + 5], P[t + 6], P[t + 7], P[t + 8], P[t + 9],
                    P[t + 10], P[t + 11], P[t + 12], P[t + 13], P[t + 14], P[t + 15], P[t + 16], P[t + 17],
                    P[t + 18], P[t + 19], P[t + 20])
-    th = thermal.ThermalK(Pe[:, 0], Pe[:, 1], Pe[:, 2], Pe[:, 3], Pe[:, 4], Pe[:, 5], Pe[:, 6], Pe[:, 7], Pe[:, 8],
-                          Pe[:, 9], Pe[:, 10], int(Pe[0, 11]), int(Pe[0, 12]))
-    kin = thermal.KineticsK(Pe[:, 13], Pe[:, 14], Pe[:, 15], Pe[:, 16])
-    return th, kin, fm, fo, tkk
+    return fm, fo, tkk
+
+
+@njit
+def _param_row(Pe, p):
+    """Env ``p``'s thermal and kinetics parameters as kernel tuples of 1-tuples (indexed with
+    0 like the per-env arrays): no arrays to reference-count in the physics calls."""
+    r = Pe[p]
+    th = thermal.ThermalK((r[0],), (r[1],), (r[2],), (r[3],), (r[4],), (r[5],), (r[6],), (r[7],), (r[8],), (r[9],),
+                          (r[10],), int(r[11]), int(r[12]))
+    kin = thermal.KineticsK((r[13],), (r[14],), (r[15],), (r[16],))
+    return th, kin
 
 
 @njit
@@ -104,7 +113,7 @@ def _excursion(x, r):
 
 
 @njit_inline
-def _env_step_one(e, P, Pe, X, XI, obs, th, kin, fm, fo, tkk):
+def _env_step_one(e, P, Pe, X, XI, obs, fm, fo, tkk):
     """Env ``e`` of :func:`env_step`; returns :data:`OK` or :data:`NON_FINITE`."""
     g = P_FLAGS
     n_sub = int(P[g])
@@ -118,9 +127,9 @@ def _env_step_one(e, P, Pe, X, XI, obs, th, kin, fm, fo, tkk):
     cur = tk.current_1(x[X_ACTION], tkk)
     T0 = x[X_T]
     ex_prev = _excursion(x, fm.r)
-    T1, xi1, y, joule = S.step_env_1(T0, x[X_XI], x[X_Q:X_Q + ny].copy(), cur, tkk.dt_s, n_sub,
-                                     e if Pe.shape[0] > 1 else 0, th, kin, fm, fo, dynamic, method, coriolis, relax,
-                                     linear)
+    thr, kinr = _param_row(Pe, e if Pe.shape[0] > 1 else 0)
+    T1, xi1, y, joule = S.step_env_1(T0, x[X_XI], x[X_Q:X_Q + ny].copy(), cur, tkk.dt_s, n_sub, 0, thr, kinr, fm, fo,
+                                     dynamic, method, coriolis, relax, linear)
     x[X_T] = T1
     x[X_XI] = xi1
     for j in range(ny):
@@ -169,18 +178,18 @@ def env_step(P, Pe, X, XI, obs):
     """
     if not _actions_finite(X):
         return BAD_ACTION
-    th, kin, fm, fo, tkk = _unpack(P, Pe)
+    fm, fo, tkk = _unpack(P)
     status = OK
     for e in range(X.shape[0]):
-        if _env_step_one(e, P, Pe, X, XI, obs, th, kin, fm, fo, tkk) != OK:
+        if _env_step_one(e, P, Pe, X, XI, obs, fm, fo, tkk) != OK:
             status = NON_FINITE
     return status
 
 
 @njit
 def _env_step_at(e, P, Pe, X, XI, obs):
-    th, kin, fm, fo, tkk = _unpack(P, Pe)
-    return _env_step_one(e, P, Pe, X, XI, obs, th, kin, fm, fo, tkk)
+    fm, fo, tkk = _unpack(P)
+    return _env_step_one(e, P, Pe, X, XI, obs, fm, fo, tkk)
 
 
 @njit_parallel
@@ -202,7 +211,7 @@ def env_step_parallel(P, Pe, X, XI, obs):
 @njit
 def env_observe(P, Pe, X, XI, idx, obs):
     """The observation of envs ``idx`` (after a reset) into ``obs[idx]``."""
-    th, kin, fm, fo, tkk = _unpack(P, Pe)
+    fm, fo, tkk = _unpack(P)
     for e in idx:
         x = X[e]
         observe_1(x[X_T], x[X_XI], x[X_Q], x[X_Q + 1], x[X_Q + 2], x[X_QD], x[X_QD + 1], x[X_QD + 2],
