@@ -250,17 +250,6 @@ def inv3_entries(m):
 
 
 @njit
-def inv3(M):
-    """Inverse of a 3x3 matrix by the adjugate (array form of :func:`inv3_entries`)."""
-    m = inv3_entries((M[0, 0], M[0, 1], M[0, 2], M[1, 0], M[1, 1], M[1, 2], M[2, 0], M[2, 1], M[2, 2]))
-    out = np.empty((3, 3))
-    for j in range(3):
-        for k in range(3):
-            out[j, k] = m[3 * j + k]
-    return out
-
-
-@njit
 def _mass_many(q, fm):
     out = np.empty((q.shape[0], 3, 3))
     for e in range(q.shape[0]):
