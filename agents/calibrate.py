@@ -9,14 +9,16 @@ What is fitted, and to what (all in ``sma_grip_env/calibration.py``):
 * targets (:data:`~sma_grip_env.calibration.FIT_TARGETS`): the measured quantities of
   thesis Table 5.3 / section 5.3 for 1.7 A for 3 s from delta0 = 90 mm — point A
   (delta_M = 78.9 mm), actuation stroke 33.39 mm, bias distance 15.17 mm, activation time
-  3.25 s, cooling time 8.10 s, maximum bias speed 0.74 mm/s (weak weight); each measured
-  from the simulated coil stretch delta(t) = delta0 - tendon excursion by
-  :func:`~sma_grip_env.calibration.measure` (definitions there). The tip pose is not
-  fitted: it is out of reach of the PRBM tendon model (docs/validation.md).
+  3.25 s, cooling time 8.10 s, maximum bias speed 0.74 mm/s; each measured from the
+  simulated coil stretch delta(t) = delta0 - tendon excursion - F / k_t by
+  :func:`~sma_grip_env.calibration.measure` (definitions there); the tip at B (Table 5.3),
+  the orientation at B and at A (section 5.3: 57 deg).
 * parameters (:data:`~sma_grip_env.calibration.FIT_PARAMETERS`), each inside a plausible
   physical range: NiTi specific heat, convection multiplier, the TPU's relaxed modulus,
-  the flexures' Maxwell-branch stiffness ratio and Eyring flow angle, and the martensite
-  detwinning stresses and strain. Everything else stays at its thesis / data-sheet value.
+  the flexures' Maxwell-branch stiffness ratio and Eyring flow angle, the martensite
+  detwinning stresses and strain, the tendon path's series stiffness and the
+  Clausius-Clapeyron stress shift of the transformation temperatures. Everything else
+  stays at its thesis / data-sheet value.
 
 Method: scipy ``least_squares`` (trust-region reflective, bounds) on the parameters mapped
 to [0, 1] (log-scaled where the range spans decades), with a finite-difference Jacobian
@@ -86,9 +88,9 @@ class Args:
     """processes for the Jacobian columns / the population"""
     out_dir: str = str(ROOT / "runs" / "validation")
     """where the outputs go"""
-    speed_scale: float = 0.5
+    speed_scale: float = 0.12
     """residual scale of the maximum bias speed (relative); smaller = weigh it more"""
-    tip_scale_mm: float = 0.0
+    tip_scale_mm: float = 1.5
     """residual scale of the tip-position error in mm (0 = the tip is not fitted)"""
     bounds: str = ""
     """override fit ranges, e.g. "thermal.convection_scale=0.2:1.5,finger.E_Pa=20e6:80e6" (trade-off studies)"""
@@ -107,6 +109,8 @@ DOCUMENTED_START: dict[str, float] = {
     "thermal.c_J_kgK": 468.0, "thermal.convection_scale": 1.0,
     "finger.E_Pa": 47e6, "finger.relax_stiffness_ratio": 1.0, "finger.relax_flow_angle_rad": 0.02,
     "force.tau_Ms_cr_Pa": 72.4e6, "force.tau_Mf_cr_Pa": 114e6, "force.gamma_L": 0.08,
+    "force.k_t_N_m": 2500.0, "kinetics.stress_shift_M_K_per_MPa": 0.0,
+    "kinetics.stress_shift_A_K_per_MPa": 0.0,
 }
 
 
@@ -137,6 +141,8 @@ def configure(a: Args) -> None:
     TARGETS["bias_speed_max_mm_s"] = (0.74, a.speed_scale, True)
     if a.tip_scale_mm > 0:
         TARGETS["tip_error_mm"] = (0.0, a.tip_scale_mm, False)
+    else:
+        TARGETS.pop("tip_error_mm", None)
 
 
 def to_unit(values: dict[str, float]) -> np.ndarray:
@@ -214,20 +220,6 @@ def fit(a: Args, start: dict[str, float]) -> tuple[np.ndarray, dict]:
             pool.shutdown()
 
 
-def comparison_markdown(measured: dict) -> str:
-    lines = ["| quantity | thesis | ours | error | band | within |", "|---|---|---|---|---|---|"]
-    for key, thesis, ours, err, ok in cal.compare(measured):
-        tgt = cal.THESIS_EXPERIMENT[key]
-        if key == "tip_error_mm":
-            e, band = f"{ours:.2f} mm", f"≤ {tgt.tolerance:g} mm"
-        else:
-            e = f"{100 * err:+.1f} %" if tgt.relative else f"{err:+.2f} {tgt.unit}"
-            band = "" if tgt.tolerance is None else f"± {100 * tgt.tolerance:g} %"
-        mark = "" if ok is None else ("yes" if ok else "**no**")
-        lines.append(f"| {key} ({tgt.unit}) — {tgt.source} | {thesis:g} | {ours:.2f} | {e} | {band} | {mark} |")
-    return "\n".join(lines)
-
-
 def plots(preset, traj: dict, measured: dict, out: Path) -> None:
     import matplotlib
 
@@ -264,9 +256,11 @@ def plots(preset, traj: dict, measured: dict, out: Path) -> None:
     ax.plot(d * 1e3, S.tendon_force(d, np.ones_like(d), model)[0], "r-", label="coil, austenite (ξ = 1): k δ")
     ax.plot(d * 1e3, S.tendon_force(d, np.zeros_like(d), model)[0], "b-", label="coil, martensite (ξ = 0): F_M(δ)")
     delta0 = model.delta0_m * 1e3
+    c_t_mm_N = model.force.c_t * 1e3  # the tendon's stretch moves the finger's curve in coil stretch
     for ph, ls, lab in ((0, "-", "finger, pull"), (1, ":", "finger, hold"), (2, "--", "finger, return")):
         m = fd["phase"] == ph
-        ax.plot(delta0 - fd["excursion_mm"][m], fd["force_N"][m], "k" + ls, lw=1.2, label=lab + " (stage test)")
+        ax.plot(delta0 - fd["excursion_mm"][m] - c_t_mm_N * fd["force_N"][m], fd["force_N"][m], "k" + ls, lw=1.2,
+                label=lab + " (stage test)")
     ax.plot(traj["delta_mm"], traj["force_N"], color="0.6", lw=0.8, label="integration test path (simulated)")
     kB = int(np.argmin(traj["delta_mm"]))
     pts = {"A": (traj["delta_mm"][0], traj["force_N"][0]), "B": (traj["delta_mm"][kB], traj["force_N"][kB]),
@@ -279,7 +273,7 @@ def plots(preset, traj: dict, measured: dict, out: Path) -> None:
     ax.text(45.51, 0.3, " thesis A, B, C (δ)", color="g", fontsize=7)
     ax.set_xlim(30, 92)
     ax.set_ylim(0, 25)
-    ax.set_xlabel("coil stretch δ = δ0 − tendon excursion (mm)")
+    ax.set_xlabel("coil stretch δ = δ0 − tendon excursion − F / k_t (mm)")
     ax.set_ylabel("tendon force (N)")
     ax.set_title("Hysteresis matching (thesis Fig. 5.1b) with the calibrated default preset")
     ax.legend(fontsize=7, loc="upper left")
@@ -332,7 +326,7 @@ def main(argv=None) -> dict:
                   measured=m, measured_fit_scene=fit_m, residuals=dict(zip(TARGETS, cal.residuals(m, TARGETS).tolist())),
                   total_seconds=time.time() - t0)
     (out / "calibration.json").write_text(json.dumps(result, indent=1, default=float))
-    table = comparison_markdown(m)
+    table = cal.comparison_markdown(m)
     (out / "comparison.md").write_text(table + "\n")
     if a.plots:
         plots(preset, traj, m, out)

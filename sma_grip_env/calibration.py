@@ -51,6 +51,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -82,18 +83,21 @@ class Target:
 #: Thesis values (Table 5.3 and section 5.3 text) with the acceptance bands of the issue.
 THESIS_EXPERIMENT: dict[str, Target] = {
     "delta_M_mm": Target(78.9, "mm", "section 5.3: delta_M = 90 - 11.1 mm (point A)"),
-    "stroke_mm": Target(33.39, "mm", "Table 5.3 actuation stroke", 0.10),
+    "Theta_A_deg": Target(57.0, "deg", "section 5.3: orientation at A", 10.0, relative=False),
+    "stroke_mm": Target(33.39, "mm", "Table 5.3 actuation stroke", 0.05),
     "delta_A_mm": Target(45.51, "mm", "section 5.3: delta_A (point B)"),
-    "bias_distance_mm": Target(15.17, "mm", "Table 5.3 bias distance", 0.25),
+    "bias_distance_mm": Target(15.17, "mm", "Table 5.3 bias distance", 0.15),
     "delta_C_mm": Target(60.68, "mm", "section 5.3: delta after biasing (point C)"),
-    "activation_time_s": Target(3.25, "s", "Table 5.3 activation time", 0.10),
-    "cooling_time_s": Target(8.10, "s", "Table 5.3 cooling time (bias motion from t = 11.10 s)", 0.10),
+    "activation_time_s": Target(3.25, "s", "Table 5.3 activation time", 0.05),
+    "cooling_time_s": Target(8.10, "s", "Table 5.3 cooling time (bias motion from t = 11.10 s)", 0.05),
     "cycle_time_s": Target(11.35, "s", "section 5.3: total heating-cooling period"),
-    "bias_speed_max_mm_s": Target(0.74, "mm/s", "section 5.3: maximum bias speed"),
+    "bias_speed_max_mm_s": Target(0.74, "mm/s", "section 5.3: maximum bias speed", 0.25),
     "tip_x_mm": Target(8.27, "mm", "Table 5.3 (Q_x)"),
     "tip_y_mm": Target(13.02, "mm", "Table 5.3 (Q_y)"),
     "tip_error_mm": Target(0.0, "mm", "Table 5.3 (Q_x, Q_y): distance to it", 3.0, relative=False),
-    "Theta_deg": Target(248.52, "deg", "Table 5.3 orientation"),
+    "Theta_deg": Target(248.52, "deg", "Table 5.3 orientation", 0.05),
+    "contact_margin_deg": Target(0.0, "deg", "section 5.3: 'room for greater bending … rather than from physical "
+                                 "contact': smallest theta_c,i - theta_i of the run, must be >= 0", relative=False),
 }
 
 
@@ -125,12 +129,12 @@ def simulate_experiment(preset: str | Preset = "default", scene: str | S.Scene =
     S.check_finite(state)
     theta = fg.theta_from_q(q)
     exc = fg.tendon_excursion(theta, model.finger)
-    delta = model.delta0_m - exc
-    F, _ = S.tendon_force(delta, xi, model)
+    F, delta = S.tendon(exc, xi, model)
     tip = fg.forward_kinematics(theta, model.finger)
     return {"t_s": t, "current_A": cur, "T_C": T - KELVIN_OFFSET, "xi": xi, "theta_rad": theta,
             "excursion_mm": exc * 1e3, "delta_mm": delta * 1e3, "force_N": F, "tip_x_mm": tip[:, 0] * 1e3,
-            "tip_y_mm": tip[:, 1] * 1e3, "Theta_deg": np.degrees(tip[:, 2])}
+            "tip_y_mm": tip[:, 1] * 1e3, "Theta_deg": np.degrees(tip[:, 2]),
+            "contact_margin_deg": np.degrees(np.asarray(model.finger.theta_c) - theta)}
 
 
 def released_state(model: S.Model, dt_s: float = 0.01, release_s: float | None = None) -> S.State:
@@ -188,6 +192,9 @@ def measure(traj: dict[str, np.ndarray], on_time_s: float = ON_TIME_S) -> dict[s
         "cooling_time_s": t_on - on_time_s, "cycle_time_s": t_act + t_on - on_time_s,
         "bias_speed_max_mm_s": v_max, "delta_C_mm": delta_C, "bias_distance_mm": delta_C - delta_A,
         "tip_x_mm": tip[0], "tip_y_mm": tip[1], "Theta_deg": float(traj["Theta_deg"][kB]),
+        "Theta_A_deg": float(traj["Theta_deg"][0]),
+        "contact_margin_deg": float(np.min(traj["contact_margin_deg"])),
+        "theta_B_deg": [float(v) for v in np.degrees(traj["theta_rad"][kB])],
         "tip_error_mm": float(math.hypot(tip[0] - THESIS_EXPERIMENT["tip_x_mm"].value,
                                          tip[1] - THESIS_EXPERIMENT["tip_y_mm"].value)),
         "T_peak_C": float(np.max(traj["T_C"])),
@@ -209,6 +216,9 @@ def compare(measured: dict[str, float]) -> list[tuple[str, float, float, float |
         ours = measured[key]
         if key == "tip_error_mm":
             err = ours
+        elif key == "contact_margin_deg":
+            rows.append((key, tgt.value, ours, ours, bool(ours >= 0.0)))
+            continue
         else:
             err = (ours - tgt.value) / tgt.value if tgt.relative else ours - tgt.value
         ok = None if tgt.tolerance is None else bool(abs(err) <= tgt.tolerance)
@@ -233,9 +243,10 @@ FIT_PARAMETERS: tuple[FitParameter, ...] = (
     FitParameter("thermal.c_J_kgK", 450.0, 840.0, False,
                  "NiTi specific heat: Dulong-Petit 6R/M = 468 J/kgK, calorimetry about 450-550; "
                  "the Dynalloy/thesis 836.8 (0.2 cal/g K) is the upper end"),
-    FitParameter("thermal.convection_scale", 0.5, 1.5, False,
+    FitParameter("thermal.convection_scale", 0.3, 1.5, False,
                  "multiplier on Churchill-Chu natural convection of a straight wire: coil shielding "
-                 "(< 1) or drafts (> 1)"),
+                 "(< 1) or drafts (> 1); 0.33 is Churchill-Chu with the coil's outer diameter D + d as the "
+                 "length scale (the coil cooling as one cylinder), the fully shielded end"),
     FitParameter("finger.E_Pa", 25e6, 80e6, False,
                  "relaxed (long-time) modulus of the printed TPU 95A; the data-sheet flexural modulus "
                  "78.7 MPa (a ~1 min test) is the upper end"),
@@ -249,6 +260,16 @@ FIT_PARAMETERS: tuple[FitParameter, ...] = (
     FitParameter("force.tau_Mf_cr_Pa", 60e6, 200e6, False,
                  "martensite detwinning finish stress (Table 3.1: 114 MPa; Brinson's 170 MPa tensile "
                  "is 98 MPa in shear)"),
+    FitParameter("force.k_t_N_m", 500.0, 5e4, True,
+                 "series stiffness of the tendon path (tendon, knots, anchors; the chapter 5 tendon is not named): "
+                 "~200 mm of 0.5 mm nylon monofilament (E 2-3 GPa) is 2-3 N/mm, a braided line with knots "
+                 "1-10 N/mm, the chapter 2 coated copper wire ~40 N/mm"),
+    FitParameter("kinetics.stress_shift_M_K_per_MPa", 0.0, 0.35, False,
+                 "Clausius-Clapeyron of Ms, Mf (1 / C_M): NiTi's 5-10 MPa/K in tension is 0.17-0.35 K per MPa "
+                 "of shear (sigma_eq = sqrt(3) tau); 0 = no shift"),
+    FitParameter("kinetics.stress_shift_A_K_per_MPa", 0.0, 0.35, False,
+                 "Clausius-Clapeyron of As, Af (1 / C_A; Brinson's C_A = 13.8 vs C_M = 8 MPa/K: the heating "
+                 "curve shifts less); 0 = no shift"),
     FitParameter("force.gamma_L", 0.02, 0.12, False,
                  "maximum detwinning shear strain (Table 3.1: 0.05; NiTi recovers 4-8 % tensile strain, "
                  "gamma = sqrt(3) eps up to ~0.12); the thesis's coils were still detwinning at 80 mm"),
@@ -265,11 +286,14 @@ FIXED_WITH_FIT: dict[str, float] = {"finger.relax_time_s": 1e6}
 #: (ours - thesis) / thesis / scale (relative) or (ours - thesis) / scale.
 FIT_TARGETS: dict[str, tuple[float, float, bool]] = {
     "delta_M_mm": (78.9, 0.5, False),
-    "stroke_mm": (33.39, 0.05, True),
-    "bias_distance_mm": (15.17, 0.10, True),
-    "activation_time_s": (3.25, 0.05, True),
-    "cooling_time_s": (8.10, 0.05, True),
-    "bias_speed_max_mm_s": (0.74, 0.5, True),
+    "stroke_mm": (33.39, 0.025, True),
+    "bias_distance_mm": (15.17, 0.075, True),
+    "activation_time_s": (3.25, 0.025, True),
+    "cooling_time_s": (8.10, 0.025, True),
+    "bias_speed_max_mm_s": (0.74, 0.12, True),
+    "tip_error_mm": (0.0, 1.5, False),
+    "Theta_deg": (248.52, 0.025, True),
+    "Theta_A_deg": (57.0, 5.0, False),
 }
 
 
@@ -384,7 +408,7 @@ def finger_force_displacement(preset: str | Preset = "default", pull_mm: float =
     pre = load_preset(preset)
     model = S.build_model(pre.params, "full")
     fo = S.ForceK(model=0, delta0=_STAGE_SPAN_M, k=stage_N_m, delta_max=_STAGE_SPAN_M, grid0=0.0, dgrid=1.0,
-                  table=np.zeros(2))
+                  table=np.zeros(2), c_t=0.0)
     seg = [(pull_s, 0.0, pull_mm), (hold_s, pull_mm, pull_mm), (return_s, pull_mm, 0.0), (rest_s, 0.0, 0.0)]
     t, u, ph = [0.0], [0.0], [0]
     for i, (dur, a, b) in enumerate(seg):
@@ -443,3 +467,90 @@ def chapter2_prints() -> dict[str, dict[str, float]]:
                      "Qx_meas_mm": meas["Qx_mm"], "Qy_meas_mm": meas["Qy_mm"],
                      "Qx_mm": float(tip[0] * 1e3), "Qy_mm": float(tip[1] * 1e3), "Theta_deg": float(np.degrees(tip[2]))}
     return out
+
+
+# ------------------------------------------------------------------ the experiment as a report
+#: The thesis's poses of the integration test (section 5.3, Table 5.3) and the coil stretch at
+#: its points A, B, C, for the comparison plot.
+THESIS_TIP_A_MM = (101.97, 38.76)      # section 5.3: "(101.97 mm, 38.76 mm) and orientation 57 deg"
+THESIS_TIP_B_MM = (8.27, 13.02)        # Table 5.3
+THESIS_DELTA_MM = {"A": (0.0, 78.9), "B": (3.25, 45.51), "C": (None, 60.68)}  # (t, delta); C at the record end
+
+
+def comparison_rows(measured: dict[str, float]) -> list[dict[str, Any]]:
+    """The Table 5.3 / section 5.3 comparison as rows (quantity, unit, thesis, ours, error, band,
+    within) — the numbers ``sma-grip validate`` prints."""
+    rows = []
+    for key, thesis, ours, err, ok in compare(measured):
+        tgt = THESIS_EXPERIMENT[key]
+        if key == "contact_margin_deg":
+            e, band = f"{ours:+.2f} deg", "≥ 0 deg"
+        elif key == "tip_error_mm":
+            e, band = f"{ours:.2f} mm", f"≤ {tgt.tolerance:g} mm"
+        elif tgt.relative:
+            e = f"{100 * err:+.1f} %"
+            band = "" if tgt.tolerance is None else f"± {100 * tgt.tolerance:g} %"
+        else:
+            e = f"{err:+.2f} {tgt.unit}"
+            band = "" if tgt.tolerance is None else f"± {tgt.tolerance:g} {tgt.unit}"
+        rows.append({"quantity": key, "unit": tgt.unit, "source": tgt.source, "thesis": thesis, "ours": ours,
+                     "error": e, "band": band, "within": ok})
+    return rows
+
+
+def comparison_markdown(measured: dict[str, float]) -> str:
+    """:func:`comparison_rows` as a markdown table."""
+    lines = ["| quantity | thesis | ours | error | band | within |", "|---|---|---|---|---|---|"]
+    for r in comparison_rows(measured):
+        mark = "" if r["within"] is None else ("yes" if r["within"] else "**no**")
+        lines.append(f"| {r['quantity']} ({r['unit']}) — {r['source']} | {r['thesis']:g} | {r['ours']:.2f} | "
+                     f"{r['error']} | {r['band']} | {mark} |")
+    return "\n".join(lines)
+
+
+def plot_experiment(traj: dict[str, np.ndarray], measured: dict[str, float], preset: Preset, path,
+                    fmt: str = "png") -> None:
+    """The integration test against the thesis: (left) the finger in the x-y plane at A and at B
+    with the simulated tip path and the thesis's tips at A and B (section 5.3, Table 5.3);
+    (right) the coil stretch over time with the thesis's points A, B, C and its bias line
+    (onset 11.10 s, 0.74 mm/s)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    model = S.build_model(preset.params, "full")
+    fig = Figure(figsize=(12, 5.2), layout="constrained")
+    FigureCanvasAgg(fig)
+    ax, bx = fig.subplots(1, 2)
+    kB = int(np.argmin(traj["delta_mm"]))
+    for k, label, color in ((0, "A (t = 0)", "tab:blue"), (kB, f"B (t = {traj['t_s'][kB]:.2f} s)", "tab:red")):
+        pts = fg.joint_positions(traj["theta_rad"][k], model.finger) * 1e3
+        base = np.array([[0.0, 0.0]])
+        chain = np.concatenate([base, pts])
+        ax.plot(chain[:, 0], chain[:, 1], "-o", color=color, ms=3, lw=2, label=f"model at {label}")
+    ax.plot(traj["tip_x_mm"], traj["tip_y_mm"], color="0.5", lw=0.8, label="model tip path")
+    ax.plot(*THESIS_TIP_A_MM, "b*", ms=14, mfc="none", label="thesis tip at A (Θ = 57°)")
+    ax.plot(*THESIS_TIP_B_MM, "r*", ms=14, mfc="none", label="thesis tip at B (Table 5.3, Θ = 248.5°)")
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (mm)")
+    ax.set_ylabel("y (mm), palm side up")
+    ax.set_title(f"tip at B {measured['tip_error_mm']:.1f} mm from the thesis; Θ_B {measured['Theta_deg']:.1f}°, "
+                 f"Θ_A {measured['Theta_A_deg']:.1f}°", fontsize=9)
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=7, loc="lower left")
+    t, d = traj["t_s"], traj["delta_mm"]
+    bx.plot(t, d, color="k", lw=1.2, label="model: coil stretch δ")
+    for name, (tp, dv) in THESIS_DELTA_MM.items():
+        tp = float(t[-1]) if tp is None else tp
+        bx.plot(tp, dv, "o", color="tab:green", ms=7)
+        bx.annotate(f"{name} (thesis)", (tp, dv), textcoords="offset points", xytext=(4, 6), fontsize=9)
+    bx.plot([11.10, 26.10], [45.51, 45.51 + 0.74 * 15], "g--", lw=0.9, label="thesis bias: onset 11.10 s, 0.74 mm/s")
+    bx.axvspan(0.0, ON_TIME_S, color="orange", alpha=0.15, label=f"{CURRENT_A} A pulse")
+    bx.set_xlabel("time (s)")
+    bx.set_ylabel("coil stretch δ (mm)")
+    bx.set_title(f"stroke {measured['stroke_mm']:.2f} mm, activation {measured['activation_time_s']:.2f} s, "
+                 f"cooling {measured['cooling_time_s']:.2f} s, bias speed {measured['bias_speed_max_mm_s']:.2f} mm/s",
+                 fontsize=9)
+    bx.grid(True, alpha=0.3)
+    bx.legend(fontsize=7, loc="lower right")
+    fig.suptitle(f"chapter 5 integration test (1.7 A × 3 s, δ0 = 90 mm): preset {preset.name}")
+    fig.savefig(path, dpi=100, format=fmt)

@@ -546,7 +546,75 @@ def _evaluate_tune(args: argparse.Namespace, env_kwargs: dict) -> int:
     return 0
 
 
-# --------------------------------------------------------------------------- entry point
+# --------------------------------------------------------------------------- validate
+
+def _validate_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--preset", default="default", help="preset name or YAML override file (default: %(default)s)")
+    p.add_argument("--scene", default="full", help="scene (default: %(default)s)")
+    p.add_argument("--dt", type=positive_float, default=0.01, metavar="S", help="control step [s] (default: %(default)s)")
+    p.add_argument("--plot", type=Path, default=None, metavar="FILE",
+                   help="write the comparison plot (finger at A and B against the thesis's tips; coil stretch with "
+                        "the thesis's A, B, C) to FILE (.png, .pdf or .svg)")
+    p.add_argument("--json", type=Path, default=None, metavar="FILE", help="write the measured quantities and rows")
+    p.add_argument("--strict", action="store_true", help="exit 1 if a quantity is outside its band")
+
+
+@command("validate", "run the chapter 5 integration test (1.7 A x 3 s from delta0 = 90 mm) and compare with "
+         "Table 5.3 / section 5.3", _validate_args)
+def cmd_validate(args: argparse.Namespace) -> int:
+    from . import calibration as cal
+    from .system import get_scene
+
+    preset = _load_preset(args.preset)
+    get_scene(args.scene)
+    for flag, path in (("--plot", args.plot), ("--json", args.json)):
+        if path is not None and path.is_dir():
+            raise CLIError(f"{flag} {str(path)!r} is a directory, not a file name")
+    fmt = _plot_format(args.plot) if args.plot is not None else None
+    traj = cal.simulate_experiment(preset, args.scene, args.dt)
+    measured = cal.measure(traj)
+    rows = cal.comparison_rows(measured)
+    width = max(len(r["quantity"]) for r in rows)
+    print(f"chapter 5 integration test, preset {preset.name}, scene {args.scene}, dt {args.dt:g} s")
+    print(f"{'quantity':<{width}}  {'thesis':>9}  {'ours':>9}  {'error':>11}  {'band':>10}  within")
+    for r in rows:
+        mark = "" if r["within"] is None else ("yes" if r["within"] else "NO")
+        print(f"{r['quantity']:<{width}}  {r['thesis']:>9.4g}  {r['ours']:>9.4g}  {r['error']:>11}  {r['band']:>10}  "
+              f"{mark}")
+    missed = [r["quantity"] for r in rows if r["within"] is False]
+    print("all quantities within their bands" if not missed else f"outside the band: {', '.join(missed)}")
+    if args.json is not None:
+        _ensure_parent(args.json)
+        _write_text_atomic(args.json, json.dumps({"preset": preset.name, "scene": args.scene, "dt_s": args.dt,
+                                                  "measured": measured, "rows": rows}, indent=1, default=float))
+        print(f"wrote {args.json}")
+    if args.plot is not None:
+        _ensure_parent(args.plot)
+        tmp = args.plot.with_name(f".{args.plot.name}.tmp")
+        try:
+            cal.plot_experiment(traj, measured, preset, tmp, fmt=fmt)
+            os.replace(tmp, args.plot)
+        except OSError as exc:
+            raise CLIError(f"cannot write {str(args.plot)!r}: {exc.strerror}") from None
+        finally:
+            if tmp.exists():
+                tmp.unlink()
+        print(f"wrote {args.plot}")
+    return 1 if (args.strict and missed) else 0
+
+
+def _write_text_atomic(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` through a temporary file in the same directory (no half-written file)."""
+    tmp = path.with_name(f".{path.name}.tmp")
+    try:
+        tmp.write_text(text)
+        os.replace(tmp, path)
+    except OSError as exc:
+        raise CLIError(f"cannot write {str(path)!r}: {exc.strerror}") from None
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+
 
 # --------------------------------------------------------------------------- bench
 BENCHES = ("speed", "accuracy", "stability")

@@ -11,6 +11,20 @@ The reference integrates z = (T, q, q', [theta_v]) with
 latent heat), restarting the solver at every current switch. It calls the same compiled
 equations as the fixed-step simulator, but no splitting, sub-stepping or integrator of
 ours.
+
+With stress-shifted transformation temperatures (docs/model.md §3.2: As, Af shifted by
+kappa_A F, Ms, Mf by kappa_M F, F the tendon force) the kinetics are driven by
+u = T - kappa F, which need not be monotone in a segment, so xi joins the integrated
+state: on an active branch (heating: xi on xi_h(u) and u rising, kappa = kappa_A; cooling:
+on xi_c(u) and u falling, kappa = kappa_M) xi' = sigma u' with sigma the branch's slope,
+u' = T' - kappa (dF/dexc exc' + dF/dxi xi'), and the heat balance
+m c T' + m L_h xi' = P - G (T - T_amb); the two are linear in (T', xi'):
+
+    xi' = sigma (a / (m c) - kappa dF/dexc exc') / (1 + sigma kappa dF/dxi + sigma m L_h / (m c)),
+    a = P - G (T - T_amb),
+
+and xi' = 0 inside the loop. The force is evaluated at the current state, not frozen over
+a sub-step as in the fixed-step simulator.
 """
 
 from __future__ import annotations
@@ -38,6 +52,64 @@ def _rhs(t, z, i, xi_seg, th, kin, fm, fo, coriolis, relax):
     return out
 
 
+BRANCH_TOL = 1e-9  # xi within this of a major curve is on it
+
+
+@njit
+def _rhs_shift(t, z, i, th, kin, fm, fo, coriolis, relax):
+    """z = (T, xi, q, q', [theta_v]) with the stress-shifted kinetics (module docstring)."""
+    T, xi = z[0], z[1]
+    y = z[2:]
+    r = fm.r
+    exc = r[0] * y[0] + r[1] * (y[1] - y[0]) + r[2] * (y[2] - y[1])
+    exc_dot = r[0] * y[3] + r[1] * (y[4] - y[3]) + r[2] * (y[5] - y[4])
+    F, dF_dexc, dF_dxi, _ = S.tendon_1(exc, xi, fo)
+    kA, kM = kin.dTA_dF[0], kin.dTM_dF[0]
+    As, Af, Ms, Mf = thermal.shifted_1(kin, 0, kA * F, kM * F)
+    mc, mL = th.mc[0], th.mL[0]
+    a = i * i * thermal.resistance_1(th, 0, xi) - thermal.conductance_1(th, 0, T) * (T - th.T_amb[0])
+    # u = T - kappa F on each branch; its rate without the xi' term
+    drive_A = a / mc - kA * dF_dexc * exc_dot
+    drive_M = a / mc - kM * dF_dexc * exc_dot
+    xi_dot = 0.0
+    if drive_A > 0.0 and xi <= kn.cosine_curve_1(T, As, Af) + BRANCH_TOL:
+        sg = kn.cosine_slope_1(T, As, Af)
+        xi_dot = sg * drive_A / (1.0 + sg * kA * dF_dxi + sg * mL / mc)
+    elif drive_M < 0.0 and xi >= kn.cosine_curve_1(T, Mf, Ms) - BRANCH_TOL:
+        sg = kn.cosine_slope_1(T, Mf, Ms)
+        xi_dot = sg * drive_M / (1.0 + sg * kM * dF_dxi + sg * mL / mc)
+    out = np.empty(z.shape[0])
+    out[0] = (a - mL * xi_dot) / mc
+    out[1] = xi_dot
+    out[2:] = S.finger_rhs(0.0, y, xi, xi, 0.0, 1.0, fm, fo, coriolis, relax)
+    return out
+
+
+def _simulate_shifted(state, segments, t_eval, model, rtol, atol, method):
+    out: list[S.State | None] = [None] * len(t_eval)
+    z = np.concatenate([[float(state.T_K), float(state.xi)], S._pack(state, model, 1)[0]])
+    args = (model.thermal, model.kinetics, model.finger, model.force, model.scene.coriolis, model.relax)
+    for (ta, tb, i) in segments:
+        if tb <= ta:
+            continue
+        idx = np.nonzero((t_eval >= ta) & (t_eval <= tb))[0]
+        times = np.unique(np.append(t_eval[idx], tb))
+        sol = solve_ivp(_rhs_shift, (ta, tb), z, method=method, t_eval=times, rtol=rtol, atol=atol,
+                        args=(float(i),) + args)
+        if not sol.success:
+            raise RuntimeError(f"reference solver failed: {sol.message}")
+        for k in idx:
+            zk = sol.y[:, np.searchsorted(times, t_eval[k])]
+            q, qd = zk[2:5], zk[5:8]
+            thv = zk[8:11] if model.relax else S.fg.theta_from_q(q)
+            out[k] = S.State(T_K=np.asarray(zk[0]), xi=np.asarray(min(max(zk[1], 0.0), 1.0)), q=q, qd=qd,
+                             theta_v=thv)
+        z = sol.y[:, -1]
+    if any(o is None for o in out):
+        raise ValueError("t_eval outside the segments")
+    return out
+
+
 def simulate_reference(state: S.State, segments, t_eval, model: S.Model, rtol=1e-9, atol=1e-11,
                        method="LSODA"):
     """Integrate from ``state`` through ``segments`` = [(t_start, t_end, current_A), ...].
@@ -48,6 +120,8 @@ def simulate_reference(state: S.State, segments, t_eval, model: S.Model, rtol=1e
     if not model.scene.finger_dynamics:
         raise ValueError("the reference mode integrates the finger dynamics: use a dynamic scene")
     t_eval = np.asarray(t_eval, dtype=float)
+    if np.any(model.kinetics.dTM_dF > 0) or np.any(model.kinetics.dTA_dF > 0):
+        return _simulate_shifted(state, segments, t_eval, model, rtol, atol, method)
     out: list[S.State | None] = [None] * len(t_eval)
     z = np.concatenate([[float(state.T_K)], S._pack(state, model, 1)[0]])
     xi_seg = float(state.xi)

@@ -113,6 +113,7 @@ class ForceK(NamedTuple):
     grid0: float           # m, first point of the martensite table
     dgrid: float           # m, table spacing
     table: np.ndarray      # N, tendon force of the martensite coil on the grid
+    c_t: float             # m/N, series compliance of the tendon path, 1 / k_t (0 = rigid)
 
 
 class Model(NamedTuple):
@@ -152,9 +153,9 @@ def build_model(params: ModelParams, scene: str | Scene = "full") -> Model:
     else:
         table = np.zeros_like(grid)
     force = ForceK(model=FORCE_MODELS[fo.model], delta0=fo.delta0_m, k=fo.k_N_m, delta_max=fo.delta_max_m,
-                   grid0=0.0, dgrid=float(grid[1] - grid[0]), table=table)
+                   grid0=0.0, dgrid=float(grid[1] - grid[0]), table=table, c_t=fo.tendon_compliance_m_N)
     return Model(params=params, scene=sc, finger=fm, thermal=thermal.thermal_k(c, th),
-                 kinetics=thermal.kinetics_k(params.kinetics), force=force,
+                 kinetics=thermal.kinetics_k(params.kinetics, coil=c), force=force,
                  linear_thermal=thermal.is_linear(th), relax=bool(np.any(fm.K_relax > 0)))
 
 
@@ -168,7 +169,7 @@ def with_parameter_sets(model: Model, presets_params: list[ModelParams]) -> Mode
           for p in presets_params]
     return model._replace(
         thermal=thermal.stack_k([thermal.thermal_k(p.coil, t) for p, t in zip(presets_params, th)]),
-        kinetics=thermal.stack_k([thermal.kinetics_k(p.kinetics) for p in presets_params]))
+        kinetics=thermal.stack_k([thermal.kinetics_k(p.kinetics, coil=p.coil) for p in presets_params]))
 
 
 # ------------------------------------------------------------------ coil force
@@ -200,11 +201,60 @@ def tendon_force_1(delta, xi, fo):
     return 0.0, 0.0, 0.0
 
 
+TENDON_SOLVE_MAX_ITER = 60
+
+
+@njit_inline
+def tendon_1(excursion, xi, fo):
+    """Tendon force, coil stretch and their sensitivities for a tendon excursion (docs/model.md §2.4).
+
+    The coil and the tendon path are springs in series between the stage and the tip: the
+    coil stretch is delta = delta0 - Delta - F / k_t, with F = F_coil(delta, xi) of
+    :func:`tendon_force_1`. For a rigid tendon (c_t = 1 / k_t = 0) delta = delta0 - Delta
+    directly; otherwise delta solves delta + c_t F_coil(delta, xi) = delta0 - Delta, whose
+    left side increases strictly (F_coil rises with delta). F_coil is piecewise linear in
+    delta (the linear austenite line, the tabulated martensite curve, the clamp), so Newton
+    safeguarded by the bracket [u - c_t F_coil(u), u] (u = delta0 - Delta) ends exactly on
+    the root's segment within a few iterations.
+
+    Returns (F, dF/d(excursion), dF/d(xi), delta). With the series stiffness
+    k_s = dF_coil/d delta: dF/d(excursion) = -k_s / (1 + c_t k_s), dF/dxi = (dF_coil/dxi)
+    / (1 + c_t k_s).
+    """
+    u = fo.delta0 - excursion
+    if fo.c_t == 0.0:
+        F, d_delta, d_xi = tendon_force_1(u, xi, fo)
+        return F, -d_delta, d_xi, u
+    c = fo.c_t
+    F, kd, kx = tendon_force_1(u, xi, fo)
+    if F <= 0.0:
+        return 0.0, 0.0, 0.0, u
+    hi = u
+    lo = u - c * F
+    d = u - c * F / (1.0 + c * kd)       # Newton from the slack end
+    for _ in range(TENDON_SOLVE_MAX_ITER):
+        if not (lo <= d <= hi):
+            d = 0.5 * (lo + hi)
+        F, kd, kx = tendon_force_1(d, xi, fo)
+        phi = d + c * F - u
+        if phi > 0.0:
+            hi = d
+        else:
+            lo = d
+        step = phi / (1.0 + c * kd)
+        d -= step
+        if abs(step) <= 1e-15 * (1.0 + abs(u)) or hi - lo <= 1e-15 * (1.0 + abs(u)):
+            break
+    F, kd, kx = tendon_force_1(d, xi, fo)
+    den = 1.0 + c * kd
+    return F, -kd / den, kx / den, d
+
+
 @njit
 def tendon_force_of_excursion_1(excursion, xi, fo):
-    """(F, dF/d(excursion)) with delta = delta0 - excursion (for the equilibrium solver)."""
-    F, d_delta, _ = tendon_force_1(fo.delta0 - excursion, xi, fo)
-    return F, -d_delta
+    """(F, dF/d(excursion)) of :func:`tendon_1` (for the equilibrium solver)."""
+    F, dF_dexc, _, _ = tendon_1(excursion, xi, fo)
+    return F, dF_dexc
 
 
 # ------------------------------------------------------------------ finger ODE
@@ -223,11 +273,20 @@ def _solve3(M, b0, b1, b2):
     return x0, x1, x2
 
 
+@njit_inline
+def _contact_1(theta, theta_dot, i, fm):
+    """Contact torque of joint i with its stiffness-proportional damping (Rayleigh beta on
+    the stop's tangent stiffness: dissipative only; docs/model.md §2.10)."""
+    tc, kc = fg.contact_torque_1(theta, fm.theta_c[i], fm.k_c, fm.w_c)
+    return tc + fm.beta_c * kc * theta_dot
+
+
 @njit
 def finger_rhs(t, y, xi_a, xi_b, t_a, h, fm, fo, coriolis, relax):
     """dy/dt of y = (q, q', [theta_v]) (eq. 4.36 + SLS flexures), xi linear over [t_a, t_a + h].
 
-    M(q) q'' = A^T tau - K_abs q - B q' - g(q) - c(q, q'), tau = r F - K_relax (theta - theta_v);
+    M(q) q'' = A^T tau - K_abs q - B q' - g(q) - c(q, q'), tau = r F - K_relax (theta - theta_v)
+    - tau_c(theta, theta') (the contact stops, :func:`_contact_1`);
     theta_v' = (theta - theta_v) / tau_relax, or the Eyring flow law of
     :func:`physics.finger.maxwell_rate_1` when the preset sets a flow angle.
     """
@@ -236,12 +295,16 @@ def finger_rhs(t, y, xi_a, xi_b, t_a, h, fm, fo, coriolis, relax):
     v0, v1, v2 = y[3], y[4], y[5]
     th0, th1, th2 = q0, q1 - q0, q2 - q1
     exc = fm.r[0] * th0 + fm.r[1] * th1 + fm.r[2] * th2
-    F, _, _ = tendon_force_1(fo.delta0 - exc, xi, fo)
+    F = tendon_1(exc, xi, fo)[0]
     t0, t1, t2 = fm.r[0] * F, fm.r[1] * F, fm.r[2] * F
     if relax:
         t0 -= fm.K_relax[0] * (th0 - y[6])
         t1 -= fm.K_relax[1] * (th1 - y[7])
         t2 -= fm.K_relax[2] * (th2 - y[8])
+    if fm.k_c > 0.0:
+        t0 -= _contact_1(th0, v0, 0, fm)
+        t1 -= _contact_1(th1, v1 - v0, 1, fm)
+        t2 -= _contact_1(th2, v2 - v1, 2, fm)
     Ka, Bd, mu = fm.K_abs, fm.B, fm.mu
     r0 = t0 - t1 - (Ka[0][0] * q0 + Ka[0][1] * q1 + Ka[0][2] * q2) - (Bd[0][0] * v0 + Bd[0][1] * v1 + Bd[0][2] * v2) \
         - fm.grav[0] * math.cos(q0)
@@ -270,6 +333,14 @@ def finger_rhs(t, y, xi_a, xi_b, t_a, h, fm, fo, coriolis, relax):
     return out
 
 
+@njit_inline
+def _add_tridiag(M9, k, s):
+    """M + s A^T diag(k) A for a row-order 9-tuple M (A = d theta / d q)."""
+    return (M9[0] + s * (k[0] + k[1]), M9[1] - s * k[1], M9[2],
+            M9[3] - s * k[1], M9[4] + s * (k[1] + k[2]), M9[5] - s * k[2],
+            M9[6], M9[7] - s * k[2], M9[8] + s * k[2])
+
+
 @njit
 def finger_jac(t, y, xi_a, xi_b, t_a, h, fm, fo, coriolis, relax):
     """Approximate Jacobian of :func:`finger_rhs`: the stiff linear part (flexure, tendon and
@@ -283,9 +354,18 @@ def finger_jac(t, y, xi_a, xi_b, t_a, h, fm, fo, coriolis, relax):
     n = y.shape[0]
     q = y[0:3]
     exc = fm.r[0] * q[0] + fm.r[1] * (q[1] - q[0]) + fm.r[2] * (q[2] - q[1])
-    _, dF, _ = tendon_force_1(fo.delta0 - exc, xi, fo)
+    dF = -tendon_1(exc, xi, fo)[1]
     sv = (fm.r[0] - fm.r[1], fm.r[1] - fm.r[2], fm.r[2])
     Kr = fm.K_relax
+    if fm.k_c > 0.0:
+        # the stops' tangent stiffness adds to the Maxwell branch's place in Kq (same A^T diag A
+        # shape); their damping beta_c k_c to B below
+        kc0 = fg.contact_torque_1(q[0], fm.theta_c[0], fm.k_c, fm.w_c)[1]
+        kc1 = fg.contact_torque_1(q[1] - q[0], fm.theta_c[1], fm.k_c, fm.w_c)[1]
+        kc2 = fg.contact_torque_1(q[2] - q[1], fm.theta_c[2], fm.k_c, fm.w_c)[1]
+    else:
+        kc0 = kc1 = kc2 = 0.0
+    Kc = (kc0, kc1, kc2)
     Ka = fm.K_abs
     # Kq = K_abs + dF s s^T + A^T diag(Kr) A, the last tridiagonal:
     # (Kr0 + Kr1, -Kr1, 0; -Kr1, Kr1 + Kr2, -Kr2; 0, -Kr2, Kr2)
@@ -295,8 +375,12 @@ def finger_jac(t, y, xi_a, xi_b, t_a, h, fm, fo, coriolis, relax):
           (Ka[1][2] + dF * sv[1] * sv[2]) - Kr[2],
           Ka[2][0] + dF * sv[2] * sv[0], (Ka[2][1] + dF * sv[2] * sv[1]) - Kr[2],
           (Ka[2][2] + dF * sv[2] * sv[2]) + Kr[2])
+    B0 = fm.B
+    Bd = (B0[0][0], B0[0][1], B0[0][2], B0[1][0], B0[1][1], B0[1][2], B0[2][0], B0[2][1], B0[2][2])
+    if fm.k_c > 0.0:
+        Kq = _add_tridiag(Kq, Kc, 1.0)
+        Bd = _add_tridiag(Bd, Kc, fm.beta_c)
     Minv = fg.inv3_entries(fg.mass_matrix_entries(q[0], q[1], q[2], fm))
-    Bd = fm.B
     J = np.zeros((n, n))
     for i in range(3):
         J[i, 3 + i] = 1.0
@@ -305,7 +389,7 @@ def finger_jac(t, y, xi_a, xi_b, t_a, h, fm, fo, coriolis, relax):
             b = 0.0
             for j in range(3):
                 a += Minv[3 * i + j] * Kq[3 * j + k]
-                b += Minv[3 * i + j] * Bd[j][k]
+                b += Minv[3 * i + j] * Bd[3 * j + k]
             J[3 + i, k] = -a
             J[3 + i, 3 + k] = -b
     if relax:
@@ -339,7 +423,7 @@ def finger_dfdt(t, y, xi_a, xi_b, t_a, h, fm, fo, coriolis, relax):
     xi = xi_a + (t - t_a) / h * (xi_b - xi_a)
     q = y[0:3]
     exc = fm.r[0] * q[0] + fm.r[1] * (q[1] - q[0]) + fm.r[2] * (q[2] - q[1])
-    _, _, dF_dxi = tendon_force_1(fo.delta0 - exc, xi, fo)
+    dF_dxi = tendon_1(exc, xi, fo)[2]
     dF = dF_dxi * (xi_b - xi_a) / h
     out = np.zeros(y.shape[0])
     out[3], out[4], out[5] = _solve3(fg.mass_matrix_entries(q[0], q[1], q[2], fm), (fm.r[0] - fm.r[1]) * dF, (fm.r[1] - fm.r[2]) * dF,
@@ -354,13 +438,20 @@ def step_env_1(Te, xe, y, i, dt, n_sub, p, th, kin, fm, fo, dynamic, method, cor
     state y = (q, q', [theta_v]) (a new array) and joule = sum_k i^2 R(xi_k) h."""
     h = dt / n_sub
     J = 0.0
+    cM = kin.dTM_dF[p]
+    cA = kin.dTA_dF[p]
     for k in range(n_sub):
+        # stress shift of the transformation temperatures from the tendon force at the
+        # sub-step's start (docs/model.md §3.2; frozen over the sub-step, like the splitting)
+        F = tendon_1(fm.r[0] * y[0] + fm.r[1] * (y[1] - y[0]) + fm.r[2] * (y[2] - y[1]), xe, fo)[0] \
+            if (cM > 0.0 or cA > 0.0) else 0.0
         if linear:
             J += i * i * th.R_const[p] * h
             T1 = thermal.closed_form_1(th, p, Te, i, h)
-            x1 = kn.update_xi_1(xe, T1, kin.As[p], kin.Af[p], kin.Ms[p], kin.Mf[p])
+            As, Af, Ms, Mf = thermal.shifted_1(kin, p, cA * F, cM * F)
+            x1 = kn.update_xi_1(xe, T1, As, Af, Ms, Mf)
         else:
-            T1, x1, dJ, _, _ = thermal.enthalpy_step_1(th, kin, p, Te, xe, i, h)
+            T1, x1, dJ, _, _ = thermal.enthalpy_step_1(th, kin, p, Te, xe, i, h, cA * F, cM * F)
             J += dJ
         if dynamic:
             y = step_by_method(method, finger_rhs, finger_jac, finger_dfdt, k * h, y, h,
@@ -442,8 +533,26 @@ def _force_many(delta, xi, fo):
     return F, dF
 
 
+@njit
+def _tendon_many(exc, xi, fo):
+    n = exc.shape[0]
+    F = np.empty(n)
+    d = np.empty(n)
+    for e in range(n):
+        F[e], _, _, d[e] = tendon_1(exc[e], xi[e], fo)
+    return F, d
+
+
+def tendon(excursion_m, xi, model: Model):
+    """Array form of :func:`tendon_1`: (F, coil stretch delta) for tendon excursions."""
+    x, z = np.broadcast_arrays(np.asarray(excursion_m, float), np.asarray(xi, float))
+    F, d = _tendon_many(np.ascontiguousarray(x.ravel()), np.ascontiguousarray(z.ravel()), model.force)
+    return F.reshape(x.shape), d.reshape(x.shape)
+
+
 def tendon_force(delta_m, xi, model: Model):
-    """Array form of :func:`tendon_force_1`: (F, dF/d(delta))."""
+    """Array form of :func:`tendon_force_1` (the coil's law at a given coil stretch):
+    (F, dF/d(delta))."""
     d, x = np.broadcast_arrays(np.asarray(delta_m, float), np.asarray(xi, float))
     F, dF = _force_many(np.ascontiguousarray(d.ravel()), np.ascontiguousarray(x.ravel()), model.force)
     return F.reshape(d.shape), dF.reshape(d.shape)
@@ -517,8 +626,7 @@ def observe(state: State, model: Model, tip: bool = False) -> dict[str, np.ndarr
     """Derived outputs: theta, tendon excursion, coil stretch, tendon force (+ tip pose)."""
     theta = fg.theta_from_q(state.q)
     excursion = fg.tendon_excursion(theta, model.finger)
-    delta = model.delta0_m - excursion
-    F, _ = tendon_force(delta, state.xi, model)
+    F, delta = tendon(excursion, state.xi, model)
     out = {"T_K": state.T_K, "xi": state.xi, "theta_rad": theta, "excursion_m": excursion,
            "delta_m": delta, "force_N": F}
     if tip:

@@ -266,7 +266,7 @@ def _trajectory(t, T, xi, q, model: S.Model, joule=None) -> Trajectory:
     theta = S.fg.theta_from_q(q)
     with np.errstate(all="ignore"):
         ex = S.fg.tendon_excursion(theta, model.finger)
-        F, _ = S.tendon_force(model.delta0_m - ex, xi, model)
+        F, _ = S.tendon(ex, xi, model)
     return Trajectory(t_s=t, T_K=T, xi=xi, theta_rad=theta, excursion_m=ex, force_N=F, joule_J=joule)
 
 

@@ -45,8 +45,8 @@ N_X = X_OUT + len(tk.OUTPUTS)
 
 # shared parameters: finger, force law, task, flags, then the force table
 N_FINGER = sum(n for _, n in fg.FLAT_FIELDS)
-P_FORCE = N_FINGER                      # model, delta0, k, delta_max, grid0, dgrid
-P_TASK = P_FORCE + 6
+P_FORCE = N_FINGER                      # model, delta0, k, delta_max, grid0, dgrid, c_t
+P_TASK = P_FORCE + 7
 P_FLAGS = P_TASK + len(tk.TaskK._fields)  # n_sub, dynamic, method, coriolis, relax, linear
 P_TABLE = P_FLAGS + 6
 
@@ -64,7 +64,7 @@ def pack_shared(task: tk.Task, dt: float | None = None) -> np.ndarray:
     fm, fo, sc = m.finger, m.force, m.scene
     dt = task.config.dt_s if dt is None else dt
     parts = [fg.flatten(fm)]
-    parts.append(np.array([fo.model, fo.delta0, fo.k, fo.delta_max, fo.grid0, fo.dgrid], dtype=float))
+    parts.append(np.array([fo.model, fo.delta0, fo.k, fo.delta_max, fo.grid0, fo.dgrid, fo.c_t], dtype=float))
     parts.append(np.array(tk.task_k(task, dt), dtype=float))
     parts.append(np.array([S.n_substeps(dt, m), sc.finger_dynamics, METHODS[sc.integrator], sc.coriolis, m.relax,
                            m.linear_thermal], dtype=float))
@@ -88,7 +88,7 @@ def _unpack(P):
     ThermalK / KineticsK come from :func:`_param_row`."""
     fm = fg.scalar_model_from_flat(P, 0)
     f = P_FORCE
-    fo = S.ForceK(int(P[f]), P[f + 1], P[f + 2], P[f + 3], P[f + 4], P[f + 5], P[P_TABLE:])
+    fo = S.ForceK(int(P[f]), P[f + 1], P[f + 2], P[f + 3], P[f + 4], P[f + 5], P[P_TABLE:], P[f + 6])
     t = P_TASK
     tkk = tk.TaskK(P[t], P[t + 1], P[t + 2], P[t + 3], P[t + 4], P[t + 5], P[t + 6], P[t + 7], P[t + 8], P[t + 9],
                    P[t + 10], P[t + 11], P[t + 12], P[t + 13], P[t + 14], P[t + 15], P[t + 16], P[t + 17],
@@ -103,7 +103,7 @@ def _param_row(Pe, p):
     r = Pe[p]
     th = thermal.ThermalK((r[0],), (r[1],), (r[2],), (r[3],), (r[4],), (r[5],), (r[6],), (r[7],), (r[8],), (r[9],),
                           (r[10],), int(r[11]), int(r[12]))
-    kin = thermal.KineticsK((r[13],), (r[14],), (r[15],), (r[16],))
+    kin = thermal.KineticsK((r[13],), (r[14],), (r[15],), (r[16],), (r[17],), (r[18],))
     return th, kin
 
 
@@ -143,7 +143,7 @@ def _env_step_one(e, P, Pe, X, XI, obs, fm, fo, tkk):
         if not math.isfinite(x[j]):
             status = NON_FINITE
     ex = _excursion(x, fm.r)
-    F = S.tendon_force_1(fo.delta0 - ex, xi1, fo)[0]
+    F = S.tendon_1(ex, xi1, fo)[0]
     o = x[X_OUT:]
     bi = XI[e]
     tk.advance_1(tkk, x[X_BOOK:X_ACTION], bi, ex_prev, T0, ex, F, T1, joule, o)

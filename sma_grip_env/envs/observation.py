@@ -58,7 +58,7 @@ def observe_1(T, xi, q0, q1, q2, v0, v1, v2, phase, t_phase, tkk, fm, fo, out):
     th1 = q1 - q0
     th2 = q2 - q1
     ex = fm.r[0] * q0 + fm.r[1] * th1 + fm.r[2] * th2
-    F = S.tendon_force_1(fo.delta0 - ex, xi, fo)[0]
+    F = S.tendon_1(ex, xi, fo)[0]
     _put(out, 0, T - KELVIN_OFFSET)
     _put(out, 1, xi)
     _put(out, 2, q0)

@@ -37,7 +37,7 @@ class FingerRenderer:
         pts = S.fg.joint_positions(theta, fm) * 1e3  # mm
         T_C = float(state.T_K[index]) - KELVIN_OFFSET
         ex = float(S.fg.tendon_excursion(theta, fm))
-        delta_mm = (task.model.delta0_m - ex) * 1e3
+        delta_mm = float(S.tendon(ex, float(state.xi[index]), task.model)[1]) * 1e3
         ax = self.ax
         ax.clear()
         ax.set_xlim(-110, 130)

@@ -494,7 +494,7 @@ def advance(book: Book, prev_state: S.State, state: S.State, joule, task: Task, 
     fm = task.model.finger
     ex_prev = S.fg.tendon_excursion(S.fg.theta_from_q(prev_state.q), fm)
     ex = S.fg.tendon_excursion(S.fg.theta_from_q(state.q), fm)
-    F, _ = S.tendon_force(task.model.delta0_m - ex, state.xi, task.model)
+    F, _ = S.tendon(ex, state.xi, task.model)
     bf, bi = book_rows(book)
     B = bf.shape[0]
     out = np.full((B, len(OUTPUTS)), np.nan)

@@ -40,13 +40,20 @@ class FingerParams:
         "Eyring (stress-activated) flow of the Maxwell dashpot: theta_v' = (phi / tau) "
         "sinh((theta - theta_v) / phi), linear for small over-strain and yield-like above phi "
         "(rate-independent-looking hysteresis, slow creep below it); 0 = linear dashpot", default=0.0)
+    contact_stiffness_Nm_per_rad: float = param(
+        "stiffness of the unilateral stop where neighbouring links touch, at the contact angle "
+        "L_f,i / (H - t_i) (section 2.3 step 4; docs/model.md §2.10); 0 = no contact", default=0.0)
+    contact_smoothing_rad: float = param(
+        "width of the stop's smooth onset: the contact torque grows quadratically over this "
+        "penetration, then linearly (a C1 force, a C2 potential)", default=0.01)
 
     def __post_init__(self) -> None:
         check_triple(self, "t_m", "Lf_m")
         check_positive(self, "L0_m", "L1_m", "L2_m", "L3_m", "t_m", "Lf_m", "H_m", "w_m", "Hr_m",
                        "E_Pa", "rho_kg_m3", "relax_time_s")
         check_nonnegative(self, "alpha_rayleigh_per_s", "beta_rayleigh_s", "g_m_s2", "relax_stiffness_ratio",
-                          "relax_flow_angle_rad")
+                          "relax_flow_angle_rad", "contact_stiffness_Nm_per_rad")
+        check_positive(self, "contact_smoothing_rad")
         if any(t >= self.H_m for t in self.t_m):
             raise ParameterError(f"FingerParams.t_m: flexure thickness {self.t_m} must be below the link height H_m={self.H_m}")
         if any(self.Hr_m <= t / 2 for t in self.t_m):

@@ -105,6 +105,9 @@ THESIS_SOURCES: dict[str, Source] = {
     "finger.relax_stiffness_ratio": T("elastic flexures in chapter 4", _TH),
     "finger.relax_time_s": T("unused when relax_stiffness_ratio = 0", "assumed"),
     "finger.relax_flow_angle_rad": T("unused when relax_stiffness_ratio = 0 (linear dashpot)", "assumed"),
+    "finger.contact_stiffness_Nm_per_rad": T("chapter 4 models no link contact (section 2.2.6: self contact not "
+                                             "considered)", _TH),
+    "finger.contact_smoothing_rad": T("unused without contact", "assumed"),
     "coil.d_m": T("Table 3.2 coil 2 / section 3.1.3 (0.015 in Flexinol)", _TH),
     "coil.D_m": T("eq. 3.14", _TH),
     "coil.n_loops": T("section 3.1.3 / Table 3.2 coil 2 (2 x 34)", _TH),
@@ -125,6 +128,8 @@ THESIS_SOURCES: dict[str, Source] = {
     "kinetics.Af_K": T("Table 4.2 ('K' there means C)", _TH),
     "kinetics.Ms_K": T("eq. 4.45: no thermal hysteresis (Ms = Af)", _TH),
     "kinetics.Mf_K": T("eq. 4.45: no thermal hysteresis (Mf = As)", _TH),
+    "kinetics.stress_shift_M_K_per_MPa": T("section 4.2: stress-free transformation temperatures", _TH),
+    "kinetics.stress_shift_A_K_per_MPa": T("section 4.2: stress-free transformation temperatures", _TH),
     "force.model": T("eq. 4.46-4.48, clamped at F >= 0 (SPEC §3.3)", _TH),
     "force.delta0_m": T("section 4.3.1 (delta_max = 90 mm)", _TH),
     "force.k_N_m": T("eq. 4.48", _TH),
@@ -134,6 +139,7 @@ THESIS_SOURCES: dict[str, Source] = {
     "force.gamma_L": T("Table 3.1 (unused by the thesis law)", _TH),
     "force.tau_Ms_cr_Pa": T("Table 3.1 (unused by the thesis law)", _TH),
     "force.tau_Mf_cr_Pa": T("Table 3.1 (unused by the thesis law)", _TH),
+    "force.k_t_N_m": T("eq. 4.49-4.50: rigid tendon (inf)", _TH),
 }
 
 THESIS = Preset(
@@ -167,6 +173,12 @@ UNCALIBRATED_SOURCES: dict[str, Source] = {
     "finger.alpha_rayleigh_per_s": T("Table 4.1 (measured on the 15 N finger, assumed to carry over)", "assumed"),
     "finger.beta_rayleigh_s": T("Table 4.1 (measured on the 15 N finger, assumed to carry over)", "assumed"),
     "finger.relax_stiffness_ratio": T("elastic flexures (the calibrated flexures are preset default)", "assumed"),
+    "finger.contact_stiffness_Nm_per_rad": T(
+        "links touch at L_f,i / (H - t_i) (section 2.3 step 4); stiff stop, ~200 x the relaxed flexure "
+        "stiffness: under the largest tendon torque (~0.2 N m) it penetrates ~1.7 deg (docs/model.md §2.10)",
+        "assumed"),
+    "finger.contact_smoothing_rad": T("0.01 rad (0.57 deg) smooth onset of the stop (docs/model.md §2.10)",
+                                      "assumed"),
     "thermal.h_W_m2K": T("unused: Churchill-Chu correlation", "assumed"),
     "thermal.convection": T("Churchill & Chu (1975) horizontal cylinder (SPEC §3.1)", "literature"),
     "thermal.convection_scale": T("no correction (the fitted one is preset default)", "assumed"),
@@ -195,7 +207,7 @@ UNCALIBRATED = Preset(
         finger=dataclasses.replace(
             THESIS.params.finger,
             t_m=(2.068 * MM, 2.077 * MM, 2.055 * MM), Lf_m=(14.098 * MM, 17.103 * MM, 12.668 * MM),
-            H_m=11 * MM, w_m=18 * MM, Hr_m=10 * MM,
+            H_m=11 * MM, w_m=18 * MM, Hr_m=10 * MM, contact_stiffness_Nm_per_rad=10.0, contact_smoothing_rad=0.01,
         ),
         coil=THESIS.params.coil,
         thermal=dataclasses.replace(

@@ -90,9 +90,17 @@ class KineticsParams:
     Af_K: float = param("austenite finish temperature")
     Ms_K: float = param("martensite start temperature (on cooling)")
     Mf_K: float = param("martensite finish temperature (on cooling)")
+    stress_shift_M_K_per_MPa: float = param(
+        "Clausius-Clapeyron shift of Ms and Mf (1 / C_M) per MPa of the coil's nominal shear stress "
+        "tau = 8 (F/2) D / (pi d^3) (eq. 3.1 solved for tau, each half carrying F/2; docs/model.md §3.2); "
+        "0 = stress-free", default=0.0)
+    stress_shift_A_K_per_MPa: float = param(
+        "Clausius-Clapeyron shift of As and Af (1 / C_A) per MPa of the same shear stress; 0 = stress-free",
+        default=0.0)
 
     def __post_init__(self) -> None:
         check_positive(self, "As_K", "Af_K", "Ms_K", "Mf_K")
+        check_nonnegative(self, "stress_shift_M_K_per_MPa", "stress_shift_A_K_per_MPa")
         if self.As_K >= self.Af_K:
             raise ParameterError(f"KineticsParams: As_K ({self.As_K}) must be below Af_K ({self.Af_K})")
         if self.Mf_K >= self.Ms_K:
@@ -116,7 +124,8 @@ class ForceParams:
     """
 
     model: str = param("'thesis' or 'two_state'")
-    delta0_m: float = param("coil stretch when the finger is straight (mounting stretch)")
+    delta0_m: float = param("mounting stretch with the finger straight: coil stretch plus tendon stretch "
+                            "(the coil stretch itself for a rigid tendon, k_t = inf)")
     k_N_m: float = param("active (austenite) stiffness k (eq. 4.48)")
     delta_max_m: float = param("deflection at which F_Au is measured (eq. 4.47)")
     G_M_Pa: float = param("martensite shear modulus (Table 3.1)", default=6.98e9)
@@ -124,15 +133,25 @@ class ForceParams:
     gamma_L: float = param("maximum residual (detwinning) shear strain (Table 3.1)", default=0.05)
     tau_Ms_cr_Pa: float = param("martensite detwinning start stress (Table 3.1)", default=72.4e6)
     tau_Mf_cr_Pa: float = param("martensite detwinning finish stress (Table 3.1)", default=114e6)
+    k_t_N_m: float = param("series stiffness of the tendon path (tendon, knots, anchors) between the coil "
+                           "mount and the tip: delta = delta0 - Delta(theta) - F / k_t (docs/model.md §2.4); "
+                           "inf = rigid tendon", default=math.inf)
 
     def __post_init__(self) -> None:
         check_choice(self, "model", ("thesis", "two_state"))
+        if not (isinstance(self.k_t_N_m, (int, float)) and self.k_t_N_m > 0 and not math.isnan(self.k_t_N_m)):
+            raise ParameterError(f"ForceParams.k_t_N_m: must be > 0 (inf = rigid tendon), got {self.k_t_N_m!r}")
         check_positive(self, "delta0_m", "k_N_m", "delta_max_m", "G_M_Pa", "tau_Ms_cr_Pa", "tau_Mf_cr_Pa")
         check_nonnegative(self, "gamma_L", "nu")
         if self.tau_Ms_cr_Pa >= self.tau_Mf_cr_Pa:
             raise ParameterError("ForceParams: tau_Ms_cr_Pa must be below tau_Mf_cr_Pa")
         if self.nu >= 0.5:
             raise ParameterError("ForceParams.nu: Poisson's ratio must be below 0.5")
+
+    @property
+    def tendon_compliance_m_N(self) -> float:
+        """1 / k_t (0 for a rigid tendon)."""
+        return 0.0 if math.isinf(self.k_t_N_m) else 1.0 / self.k_t_N_m
 
     @property
     def F_Au_N(self) -> float:

@@ -30,15 +30,18 @@ def _source_hash() -> str:
 if not os.environ.get("NUMBA_CACHE_DIR"):
     nb.config.CACHE_DIR = str(Path(__file__).resolve().parents[1] / "__pycache__" / f"numba-{_source_hash()}")
 
-njit = nb.njit(cache=True, nogil=True)
+# error_model="numpy": a float division by zero gives inf/nan (which the callers' finiteness
+# checks report) instead of raising ZeroDivisionError inside compiled code — nothing on the
+# kernel path may raise (an exception on a worker thread of the threaded vector step is lost).
+njit = nb.njit(cache=True, nogil=True, error_model="numpy")
 
 # Inlined into their callers: functions that take other compiled functions as arguments
 # (generic integrators, solvers), so that the function arguments resolve at compile time
 # and the callers stay cacheable; and small leaf equations on the hot path, because numba
 # reference-counts every array an argument holds at every call that is not inlined.
-njit_inline = nb.njit(cache=True, nogil=True, inline="always")
+njit_inline = nb.njit(cache=True, nogil=True, inline="always", error_model="numpy")
 
 # Batch drivers whose items are independent (the vector env's step) run their loop with
 # ``prange`` over numba's threads.
-njit_parallel = nb.njit(cache=True, nogil=True, parallel=True)
+njit_parallel = nb.njit(cache=True, nogil=True, parallel=True, error_model="numpy")
 prange = nb.prange

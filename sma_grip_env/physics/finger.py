@@ -49,6 +49,10 @@ class FingerModel(NamedTuple):
     K_relax: np.ndarray    # (3,) Maxwell-branch stiffnesses of the SLS flexures, N m/rad
     tau_relax: float       # relaxation time, s
     flow_angle: float      # Eyring flow angle of the Maxwell dashpot, rad (0 = linear dashpot)
+    theta_c: np.ndarray    # (3,) contact angles L_f,i / (H - t_i), rad (section 2.3 step 4)
+    k_c: float             # contact stiffness, N m/rad (0 = no contact)
+    w_c: float             # smoothing width of the contact onset, rad
+    beta_c: float          # stiffness-proportional damping of the contact, s (Rayleigh beta)
 
 
 @njit
@@ -70,11 +74,13 @@ def scalar_model_from_flat(P, o):
     on this form and on the array form alike; the tuple form holds no arrays, so passing it
     through compiled calls costs no reference counting (the hot path uses it)."""
     return FingerModel(_t3(P, o), P[o + 3], _t3(P, o + 4), _t3(P, o + 7), _t33(P, o + 10), _t3(P, o + 19),
-                       _t3(P, o + 22), _t33(P, o + 25), _t33(P, o + 34), _t3(P, o + 43), P[o + 46], P[o + 47])
+                       _t3(P, o + 22), _t33(P, o + 25), _t33(P, o + 34), _t3(P, o + 43), P[o + 46], P[o + 47],
+                       _t3(P, o + 48), P[o + 51], P[o + 52], P[o + 53])
 
 
 FLAT_FIELDS = (("l", 3), ("x1", 1), ("K", 3), ("r", 3), ("mu", 9), ("J", 3), ("grav", 3), ("K_abs", 9), ("B", 9),
-               ("K_relax", 3), ("tau_relax", 1), ("flow_angle", 1))
+               ("K_relax", 3), ("tau_relax", 1), ("flow_angle", 1), ("theta_c", 3), ("k_c", 1), ("w_c", 1),
+               ("beta_c", 1))
 """The flat layout of :func:`flatten` / :func:`scalar_model_from_flat` (field, length)."""
 
 
@@ -93,7 +99,8 @@ def scalar_model(fm):
     """The tuple form of an array FingerModel (see :func:`scalar_model_from_flat`); compiled
     kernels that receive the array form convert once at entry."""
     return FingerModel(_t3(fm.l, 0), fm.x1, _t3(fm.K, 0), _t3(fm.r, 0), _t33_2d(fm.mu), _t3(fm.J, 0), _t3(fm.grav, 0),
-                       _t33_2d(fm.K_abs), _t33_2d(fm.B), _t3(fm.K_relax, 0), fm.tau_relax, fm.flow_angle)
+                       _t33_2d(fm.K_abs), _t33_2d(fm.B), _t3(fm.K_relax, 0), fm.tau_relax, fm.flow_angle,
+                       _t3(fm.theta_c, 0), fm.k_c, fm.w_c, fm.beta_c)
 
 
 def build_finger_model(fp, gravity: bool = True) -> FingerModel:
@@ -110,7 +117,9 @@ def build_finger_model(fp, gravity: bool = True) -> FingerModel:
     g = fp.g_m_s2 if gravity else 0.0
     return FingerModel(l=l, x1=fp.joint1_x_m, K=K, r=fp.r_m, mu=mu, J=J, grav=g * (a.T @ m),
                        K_abs=K_abs, B=B, K_relax=fp.relax_stiffness_ratio * K, tau_relax=fp.relax_time_s,
-                       flow_angle=fp.relax_flow_angle_rad)
+                       flow_angle=fp.relax_flow_angle_rad, theta_c=fp.contact_angle_rad,
+                       k_c=float(fp.contact_stiffness_Nm_per_rad), w_c=float(fp.contact_smoothing_rad),
+                       beta_c=float(fp.beta_rayleigh_s))
 
 
 # ---------------------------------------------------------------- kinematics
@@ -236,6 +245,40 @@ def maxwell_rate_1(strain, tau, phi):
 
 
 @njit_inline
+def contact_torque_1(theta, theta_c, k_c, w_c):
+    """Torque of the unilateral stop at the contact angle and its slope, for one joint
+    (docs/model.md §2.10): with penetration p = theta - theta_c,
+
+        tau_c = 0 (p <= 0),   k_c p^2 / (2 w_c) (0 < p < w_c),   k_c (p - w_c / 2) (p >= w_c),
+
+    pushing the joint back (it enters the joint torque with a minus sign). C1 in p: the
+    stiff integrator sees no jump in force, only in its slope at the onset. Returns
+    (tau_c, d tau_c / d theta)."""
+    p = theta - theta_c
+    if p <= 0.0:
+        return 0.0, 0.0
+    if p < w_c:
+        return k_c * p * p / (2.0 * w_c), k_c * p / w_c
+    return k_c * (p - 0.5 * w_c), k_c
+
+
+def contact_energy(theta, fm: FingerModel):
+    """Potential of the contact stops, sum_i U_c(theta_i - theta_c,i) with dU_c/dp = tau_c:
+    k_c p^3 / (6 w_c) below w_c, k_c ((p - w_c/2)^2 / 2 + w_c^2 / 24) above."""
+    p = np.maximum(np.asarray(theta) - np.asarray(fm.theta_c), 0.0)
+    k, w = fm.k_c, fm.w_c
+    U = np.where(p < w, k * p**3 / (6 * w), k * ((p - w / 2) ** 2 / 2 + w**2 / 24))
+    return np.sum(U, axis=-1)
+
+
+def contact_torque(theta, fm: FingerModel):
+    """Array form of :func:`contact_torque_1`, shape (..., 3)."""
+    p = np.maximum(np.asarray(theta) - np.asarray(fm.theta_c), 0.0)
+    k, w = fm.k_c, fm.w_c
+    return np.where(p < w, k * p**2 / (2 * w), k * (p - w / 2))
+
+
+@njit_inline
 def inv3_entries(m):
     """Inverse of a 3x3 matrix given as a row-order 9-tuple, by the adjugate, as a 9-tuple
     (the mass matrix is SPD, never singular)."""
@@ -299,16 +342,19 @@ def kinetic_energy(q, qd, fm: FingerModel):
 
 
 def potential_energy(q, fm: FingerModel):
-    """Elastic (eq. 4.13) plus gravitational (eq. 4.12) energy; zero at q = 0."""
+    """Elastic (eq. 4.13) plus gravitational (eq. 4.12) energy, plus the contact stops'
+    (docs/model.md §2.10); zero at q = 0."""
     theta = theta_from_q(q)
-    return 0.5 * np.sum(fm.K * theta**2, axis=-1) + np.sum(fm.grav * np.sin(q), axis=-1)
+    U = 0.5 * np.sum(fm.K * theta**2, axis=-1) + np.sum(fm.grav * np.sin(q), axis=-1)
+    return U + contact_energy(theta, fm) if fm.k_c > 0 else U
 
 
 @njit_inline
 def static_equilibrium_1(force_fn, fargs, theta0, fm, tol=1e-12, max_iter=60):
     """Joint angles where flexure stiffness and gravity balance the tendon (one finger).
 
-    Solves K theta + dU_g/dtheta = r F(Delta(theta)) by Newton's method, where the
+    Solves K theta + dU_g/dtheta + tau_c(theta) = r F(Delta(theta)) by Newton's method
+    (tau_c: the contact stops, :func:`contact_torque_1`), where the
     compiled ``force_fn(excursion_m, *fargs) -> (F_N, dF/d(excursion))`` is the tendon
     force law (relaxed flexures: the Maxwell branch carries no static load). Raises
     RuntimeError if Newton does not converge or meets a non-finite value.
@@ -347,6 +393,10 @@ def static_equilibrium_status_1(force_fn, fargs, theta0, fm, tol=1e-12, max_iter
                     dg += ds[j]
                 jac[i, k] = dg - fm.r[i] * fm.r[k] * dF
             jac[i, i] += fm.K[i]
+            if fm.k_c > 0.0:
+                tc, dtc = contact_torque_1(theta[i], fm.theta_c[i], fm.k_c, fm.w_c)
+                res[i] += tc
+                jac[i, i] += dtc
         for i in range(3):
             if not math.isfinite(res[i]):
                 return theta, False

@@ -58,6 +58,8 @@ class KineticsK(NamedTuple):
     Af: np.ndarray
     Ms: np.ndarray
     Mf: np.ndarray
+    dTM_dF: np.ndarray      # K/N, stress shift of Ms, Mf per newton of tendon force
+    dTA_dF: np.ndarray      # K/N, stress shift of As, Af per newton of tendon force
 
 
 def heat_capacity_J_K(coil, th):
@@ -81,8 +83,26 @@ def thermal_k(coil, th, n: int = 1) -> ThermalK:
                     res_mode=RESISTANCE_MODES[th.resistance])
 
 
-def kinetics_k(kin, n: int = 1) -> KineticsK:
-    return KineticsK(*(np.full(n, float(v)) for v in (kin.As_K, kin.Af_K, kin.Ms_K, kin.Mf_K)))
+def shear_stress_per_N(coil) -> float:
+    """The coil's nominal shear stress per newton of tendon force, tau / F = 4 D / (pi d^3) in
+    Pa/N (eq. 3.1 solved for tau; each half of the doubled-back coil carries F/2)."""
+    return 4.0 * coil.D_m / (math.pi * coil.d_m**3)
+
+
+def kinetics_k(kin, n: int = 1, coil=None) -> KineticsK:
+    """Kernel parameters of n identical wires (``coil`` for the stress shift; without it, none)."""
+    tau = 0.0 if coil is None else shear_stress_per_N(coil) * 1e-6
+    return KineticsK(*(np.full(n, float(v)) for v in (kin.As_K, kin.Af_K, kin.Ms_K, kin.Mf_K,
+                                                      kin.stress_shift_M_K_per_MPa * tau,
+                                                      kin.stress_shift_A_K_per_MPa * tau)))
+
+
+@njit_inline
+def shifted_1(kin, e, sA, sM):
+    """The transformation temperatures (As, Af, Ms, Mf) shifted by sA (heating) and sM
+    (cooling), the cooling curve kept at or below the heating curve (Ms <= Af, Mf <= As)."""
+    As, Af = kin.As[e] + sA, kin.Af[e] + sA
+    return As, Af, min(kin.Ms[e] + sM, Af), min(kin.Mf[e] + sM, As)
 
 
 def stack_k(items):
@@ -179,31 +199,34 @@ def _solve_enthalpy_1(E, xi_prev, C, mL, As, Af, Ms, Mf):
 
 
 @njit_inline
-def _enthalpy_trapezoid_1(kin, e, T, xi, h, mc, mL, Ta, P, G):
+def _enthalpy_trapezoid_1(kin, e, T, xi, h, mc, mL, Ta, P, G, sA, sM):
     C = mc + 0.5 * h * G
     E = mc * T + mL * xi + h * P - 0.5 * h * G * (T - Ta) + 0.5 * h * G * Ta
-    return _solve_enthalpy_1(E, xi, C, mL, kin.As[e], kin.Af[e], kin.Ms[e], kin.Mf[e])
+    As, Af, Ms, Mf = shifted_1(kin, e, sA, sM)
+    return _solve_enthalpy_1(E, xi, C, mL, As, Af, Ms, Mf)
 
 
 @njit_inline
-def enthalpy_step_1(th, kin, e, T, xi, i, h):
+def enthalpy_step_1(th, kin, e, T, xi, i, h, sA=0.0, sM=0.0):
     """Trapezoidal step of the enthalpy balance with hysteretic kinetics.
 
     E_{n+1} - E_n = h [P - G (T_n + T_{n+1} - 2 T_amb) / 2],  E = m c T + m L_h xi,
 
     with P = i^2 R(xi) and G = G(T) taken at the step's midpoint (predictor: the same step
     with R and G at its start) whenever R or G vary, so the step is second order in R(xi)
-    and h(T) too. Returns (T, xi, joule_J, convected_J, latent_J); the discrete balance
-    joule = stored + convected + latent closes to round-off.
+    and h(T) too. ``sA`` / ``sM`` (K) move As, Af / Ms, Mf (the stress shift of
+    docs/model.md §3.2, frozen over the step). Returns (T, xi, joule_J,
+    convected_J, latent_J); the discrete balance joule = stored + convected + latent closes
+    to round-off.
     """
     mc, mL, Ta = th.mc[e], th.mL[e], th.T_amb[e]
     P = i * i * resistance_1(th, e, xi)
     G = conductance_1(th, e, T)
     if th.res_mode == 1 or th.conv_mode == 1 or th.emissivity[e] > 0.0:
-        Tp, xp = _enthalpy_trapezoid_1(kin, e, T, xi, h, mc, mL, Ta, P, G)
+        Tp, xp = _enthalpy_trapezoid_1(kin, e, T, xi, h, mc, mL, Ta, P, G, sA, sM)
         P = i * i * resistance_1(th, e, 0.5 * (xi + xp))
         G = conductance_1(th, e, 0.5 * (T + Tp))
-    T1, xi1 = _enthalpy_trapezoid_1(kin, e, T, xi, h, mc, mL, Ta, P, G)
+    T1, xi1 = _enthalpy_trapezoid_1(kin, e, T, xi, h, mc, mL, Ta, P, G, sA, sM)
     return T1, xi1, h * P, 0.5 * h * G * ((T - Ta) + (T1 - Ta)), mL * (xi1 - xi)
 
 
