@@ -158,6 +158,33 @@ def load_config(path: str, env_id: str) -> PPOConfig:
     return PPOConfig(**entry)
 
 
+PRESET_OF = {"SMAGrip-v0": "default", "SMAGripThesis-v0": "thesis"}
+# the reward shaping every run trains with (the env's default is no shaping: RewardWeights)
+SHAPING = {"shaping": 1.0, "shaping_thermal": 1.0}
+
+
+def resolve_env_kwargs(env_id: str, cfg: PPOConfig, randomize: bool = False) -> dict[str, Any]:
+    """The env kwargs a run trains with, all explicit (config.yaml ``env_kwargs``): the env id's
+    preset, the config's ``env_kwargs``, and the potential-based shaping on with
+    ``shaping_gamma`` = the agent's gamma (policy-invariant only with the agent's discount,
+    Ng et al. 1999) unless the config's ``env_kwargs.reward`` says otherwise."""
+    kw = {"preset": PRESET_OF[env_id], **cfg.env_kwargs}
+    kw["reward"] = {**SHAPING, "shaping_gamma": cfg.gamma, **dict(kw.get("reward") or {})}
+    if randomize:
+        kw["randomization"] = True
+    return kw
+
+
+def repo_relative(path: str | Path) -> str:
+    """``path`` relative to the repository when it lies inside it (resolved configs are shipped
+    in runs/ and must not hold this machine's absolute paths), else as given."""
+    p = Path(path).resolve()
+    try:
+        return p.relative_to(ROOT).as_posix()
+    except ValueError:
+        return str(path)
+
+
 def parse_args(argv=None) -> Args:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     for f in dataclasses.fields(Args):
@@ -263,16 +290,12 @@ def main(argv=None) -> int:
     cfg = load_config(args.config, args.env_id)
     args = resolve_warm_start(args, cfg)
     total = int(args.total_timesteps or cfg.n_timesteps)
-    preset = {"SMAGrip-v0": "default", "SMAGripThesis-v0": "thesis"}[args.env_id]
-    env_kwargs = {"preset": preset, **cfg.env_kwargs}
-    # potential-based shaping stays policy-invariant only as gamma phi' - phi with the agent's gamma
-    env_kwargs["reward"] = {"shaping_gamma": cfg.gamma, **dict(env_kwargs.get("reward") or {})}
-    if args.randomize:
-        env_kwargs["randomization"] = True
+    env_kwargs = resolve_env_kwargs(args.env_id, cfg, args.randomize)
     name = args.run_name or f"ppo-{args.env_id.split('-')[0]}-s{args.seed}{'-rand' if args.randomize else ''}"
     out = Path(args.runs_dir) / name
     out.mkdir(parents=True, exist_ok=True)
-    resolved = {"args": dataclasses.asdict(args), "env_id": args.env_id, "env_kwargs": env_kwargs,
+    args_out = {**dataclasses.asdict(args), "config": repo_relative(args.config), "runs_dir": repo_relative(args.runs_dir)}
+    resolved = {"args": args_out, "env_id": args.env_id, "env_kwargs": env_kwargs,
                 "hyperparameters": dataclasses.asdict(cfg), "total_timesteps": total}
     (out / "config.yaml").write_text(yaml.safe_dump(resolved, sort_keys=False))
 

@@ -29,23 +29,30 @@ from sma_grip_env.envs.vector_env import SMAGripVectorEnv  # noqa: E402
 
 OUT = ROOT / "tests" / "data" / "env_reference.npz"
 
+# the reward weights the data were recorded with (the defaults until issue 18 turned the shaping off)
+RECORDED_REWARD = dict(shaping=1.0, shaping_thermal=1.0, shaping_gamma=1.0)
+
 # name -> (env kwargs, reset options, n_steps, seed)
 SINGLE = {
-    "default_full": (dict(n_cycles=2, t_hold_s=0.3, max_episode_s=30.0), {}, 3000, 1),
-    "default_full_rand": (dict(n_cycles=2, t_hold_s=0.3, max_episode_s=30.0, randomization=True), {}, 3000, 2),
-    "thesis_full": (dict(preset="thesis", n_cycles=2, t_hold_s=0.3, max_episode_s=5.0), {}, 800, 3),
+    "default_full": (dict(n_cycles=2, t_hold_s=0.3, max_episode_s=30.0, reward=RECORDED_REWARD), {}, 3000, 1),
+    "default_full_rand": (dict(n_cycles=2, t_hold_s=0.3, max_episode_s=30.0, randomization=True,
+                                 reward=RECORDED_REWARD), {}, 3000, 2),
+    "thesis_full": (dict(preset="thesis", n_cycles=2, t_hold_s=0.3, max_episode_s=5.0, reward=RECORDED_REWARD),
+                    {}, 800, 3),
     "thesis_fast_rand": (dict(preset="thesis", scene="fast", n_cycles=1, t_hold_s=0.2, max_episode_s=4.0,
-                              randomization=True), {}, 600, 4),
-    "default_quasistatic": (dict(scene="quasistatic", n_cycles=2, t_hold_s=0.3, max_episode_s=30.0), {}, 2000, 5),
+                              randomization=True, reward=RECORDED_REWARD), {}, 600, 4),
+    "default_quasistatic": (dict(scene="quasistatic", n_cycles=2, t_hold_s=0.3, max_episode_s=30.0,
+                                 reward=RECORDED_REWARD), {}, 2000, 5),
     "default_damage": (dict(T_max_C=102.0, T_damage_C=106.0, max_episode_s=3.0,
-                            reward=dict(energy=0.3, shaping=0.5, shaping_thermal=2.0)), {}, 400, 6),
-    "default_hot_start": (dict(n_cycles=1, t_hold_s=0.2, max_episode_s=12.0, dt_s=0.03),
+                            reward=dict(energy=0.3, shaping=0.5, shaping_thermal=2.0, shaping_gamma=1.0)), {}, 400, 6),
+    "default_hot_start": (dict(n_cycles=1, t_hold_s=0.2, max_episode_s=12.0, dt_s=0.03, reward=RECORDED_REWARD),
                           {"initial_temperature_C": 95.0}, 800, 7),
 }
 VECTOR = {
     "vector_default_rand": (dict(n_cycles=1, t_hold_s=0.2, max_episode_s=2.4, T_max_C=102.0, T_damage_C=106.0,
-                                 randomization=True), 4, 300, 8),
-    "vector_thesis": (dict(preset="thesis", n_cycles=2, t_hold_s=0.2, max_episode_s=4.0), 3, 500, 9),
+                                 randomization=True, reward=RECORDED_REWARD), 4, 300, 8),
+    "vector_thesis": (dict(preset="thesis", n_cycles=2, t_hold_s=0.2, max_episode_s=4.0, reward=RECORDED_REWARD),
+                      3, 500, 9),
 }
 
 
@@ -73,8 +80,11 @@ def flatten(d, prefix=""):
         if isinstance(v, dict):
             out.update(flatten(v, key + "/"))
         elif k == "phase":
-            idx = lambda x: np.nan if x is None else float(PHASE_NAMES.index(x))  # noqa: E731
+            # a name when recorded; an index into PHASE_NAMES since issue 18
+            idx = lambda x: np.nan if x is None else float(PHASE_NAMES.index(x) if isinstance(x, str) else x)  # noqa: E731
             out[key] = np.array([idx(x) for x in v]) if np.ndim(v) else idx(v)
+            if np.ndim(v) and "_phase" in d:  # an int array (vector env): NaN where absent, as None was
+                out[key] = np.where(d["_phase"], out[key], np.nan)
         elif isinstance(v, np.ndarray) and v.dtype == object:
             shape = next(np.shape(x) for x in v if x is not None)
             out[key] = np.stack([np.full(shape, np.nan) if x is None else np.asarray(x, dtype=float) for x in v])

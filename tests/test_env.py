@@ -14,6 +14,7 @@ from gymnasium import spaces
 
 import sma_grip_env  # noqa: F401  (registers the ids)
 from conftest import ENV_IDS, PRESETS, assert_same, run_python
+from sma_grip_env.envs.task import PHASE_NAMES
 from sma_grip_env.envs.grip_env import SMAGripEnv
 from sma_grip_env.params import KELVIN_OFFSET
 from sma_grip_env.physics import thermal
@@ -102,7 +103,8 @@ def test_spaces_and_step_types(env_id):
         obs, r, te, tr, info = env.step(rng.uniform(-1, 1, (1,)).astype(np.float32))
         assert type(r) is float and math.isfinite(r)
         assert type(te) is bool and type(tr) is bool
-        assert type(info["cost"]) is float and info["cost"] >= 0.0
+        # a float (np.float64, a subclass with a dtype: TorchRL's info reader needs one)
+        assert isinstance(info["cost"], float) and info["cost"].dtype == np.float64 and info["cost"] >= 0.0
         assert obs.dtype == np.float32 and o_sp.contains(obs)
 
 
@@ -356,7 +358,7 @@ def test_grip_cycles_metrics_and_termination(env_id):
     assert em["episode_steps"] == len(costs)
     assert em["episode_cost"] == pytest.approx(sum(costs), abs=1e-12)
     assert em["episode_return"] == pytest.approx(sum(rewards), rel=1e-9, abs=1e-9)
-    assert info["phase"] == "done"
+    assert PHASE_NAMES[info["phase"]] == "done"
 
 
 @pytest.mark.parametrize("randomization", [False, True], ids=["nominal", "randomized"])

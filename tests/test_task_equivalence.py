@@ -247,7 +247,7 @@ def test_compiled_bookkeeping_matches_numpy_reference(preset, randomization, n_e
 
 
 def test_potential_and_progress_wrappers_match_reference():
-    task = tk.compile_task(tk.TaskConfig(reward=tk.RewardWeights(shaping=0.3, shaping_thermal=1.7)))
+    task = tk.compile_task(tk.TaskConfig(reward=tk.RewardWeights(shaping=0.3, shaping_thermal=1.7, shaping_gamma=1.0)))
     rng = np.random.default_rng(1)
     n = 500
     phase = rng.integers(0, 4, n)

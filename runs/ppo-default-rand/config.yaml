@@ -1,11 +1,11 @@
 args:
   env_id: SMAGrip-v0
-  config: /work/main/configs/ppo.yaml
+  config: configs/ppo.yaml
   seed: 0
   total_timesteps: 1500000
   randomize: true
   run_name: bc-rand-long
-  runs_dir: /tmp/ppo
+  runs_dir: runs  # trained outside the repository, then moved to runs/ppo-default-rand
   eval_every: 50000
   eval_episodes: 16
   checkpoint_every: 250000
@@ -20,7 +20,9 @@ args:
 env_id: SMAGrip-v0
 env_kwargs:
   preset: default
-  reward:
+  reward:  # explicit since issue 18 (the env's default is no shaping); the run used these
+    shaping: 1.0
+    shaping_thermal: 1.0
     shaping_gamma: 0.998
   randomization: true
 hyperparameters:

@@ -57,17 +57,24 @@ class SMAGripEnv(gym.Env):
 
     Per step (all rates times ``dt``): ``-time`` while the episode runs;
     ``-overheat * (T - T_max)/10 K``; ``-not_held`` while holding with the finger below the
-    hold threshold; ``-energy * i^2 R dt``; plus potential-based shaping
-    ``shaping_gamma * phi' - phi`` (:func:`~sma_grip_env.envs.task.potential`: heating and
-    closing while gripping, cooling and opening while releasing, and completing cycles raise
-    phi; set ``reward=dict(shaping_gamma=...)`` to the agent's discount factor, which keeps
-    the optimal policy unchanged (Ng et al. 1999) — the default 1.0 pays an agent with
-    gamma < 1 about (1 - gamma) phi per step for staying in high-phi states);
+    hold threshold; ``-energy * i^2 R dt``;
     ``-(damage + time * max_episode_s)`` once if the damage temperature is exceeded (it ends
-    the episode; charging the whole time budget means that ending early never pays). Weights: ``reward=dict(...)``
+    the episode; charging the whole time budget means that ending early never pays). With these
+    defaults every step of an unfinished episode costs at least ``time * dt`` and nothing
+    pays, so for an agent with any discount factor finishing sooner is better and never
+    finishing is worst. Opt-in: potential-based shaping ``shaping_gamma * phi' - phi``
+    (:func:`~sma_grip_env.envs.task.potential`: heating and closing while gripping, cooling
+    and opening while releasing, and completing cycles raise phi), on with
+    ``reward=dict(shaping=1.0, shaping_thermal=1.0, shaping_gamma=GAMMA)`` where GAMMA is the
+    agent's discount factor (required; that keeps the optimal policy unchanged, Ng et al. 1999).
+    The shipped PPO policies were trained with shaping and GAMMA = 0.998 (their
+    ``runs/*/config.yaml`` ``env_kwargs``). Weights: ``reward=dict(...)``
     (:class:`~sma_grip_env.envs.task.RewardWeights`). The constraint signal is separate:
     ``info["cost"] = 1.0`` on every step with T > T_max, else 0.0 (Safety-Gymnasium
-    convention); ``info["episode_cost"]`` is its running sum.
+    convention); ``info["episode_cost"]`` is its running sum. Step infos also hold
+    ``current_A``, ``temperature_C`` (numpy float64, a Python float subclass, like ``cost``)
+    and ``phase`` (an index into :data:`sma_grip_env.envs.task.PHASE_NAMES`: closing,
+    holding, opening, done).
 
     ## Starting State
 
@@ -113,7 +120,8 @@ class SMAGripEnv(gym.Env):
 
     ## Version History
 
-    * v0: initial release.
+    * v0: initial release; reward shaping off by default (an opt-in with the agent's
+      discount) since issue 18.
 
     ## Example
 
@@ -123,7 +131,7 @@ class SMAGripEnv(gym.Env):
     >>> obs.shape, obs.dtype
     ((13,), dtype('float32'))
     >>> obs, reward, terminated, truncated, info = env.step(env.action_space.high)
-    >>> type(reward), type(terminated), info["cost"]
+    >>> type(reward), type(terminated), float(info["cost"])
     (<class 'float'>, <class 'bool'>, 0.0)
     """
 

@@ -25,7 +25,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from .. import system as S
-from ..params import KELVIN_OFFSET, ParameterError, Preset, load_preset, override
+from ..params import KELVIN_OFFSET, ParameterError, Preset, UnknownParameterError, load_preset, override
 from ..physics._jit import njit
 
 CLOSING, HOLDING, OPENING, DONE = 0, 1, 2, 3
@@ -34,26 +34,41 @@ PHASE_NAMES = ("closing", "holding", "opening", "done")
 
 @dataclass(frozen=True)
 class RewardWeights:
-    """Per-second reward weights (the reward is a sum of rates times dt)."""
+    """Per-second reward weights (the reward is a sum of rates times dt).
+
+    The defaults are right for an agent with any discount factor: every step of an
+    unfinished episode costs at least ``time * dt`` and nothing pays, so a clean finish after
+    T steps (return ``-time dt (1 - gamma^T) / (1 - gamma)``) beats never finishing for every
+    gamma in (0, 1]. The potential-based shaping is an opt-in: ``shaping`` /
+    ``shaping_thermal`` > 0 need ``shaping_gamma`` set to the agent's discount (Ng et al.
+    1999; the shaping term is ``shaping_gamma * phi' - phi``, and with a discount other than
+    the agent's it pays about ``(shaping_gamma - gamma) phi`` per step for lingering in
+    high-phi states). ``agents/train_ppo.py`` and ``configs/zoo/ppo.yml`` turn it on with the
+    agent's gamma.
+    """
 
     time: float = 1.0          # -time per second of an unfinished episode
     overheat: float = 2.0      # -overheat per second per 10 K above T_max
     not_held: float = 2.0      # -not_held per second while holding but not closed
     energy: float = 0.0        # -energy per joule of Joule heat
-    shaping: float = 1.0       # potential-based shaping on closure progress (0 = off)
-    shaping_thermal: float = 1.0  # potential-based shaping on wire temperature toward As (0 = off)
+    shaping: float = 0.0       # potential-based shaping on closure progress (0 = off; opt-in: 1.0)
+    shaping_thermal: float = 0.0  # potential-based shaping on wire temperature toward As (0 = off; opt-in: 1.0)
     damage: float = 10.0       # one-off penalty when the damage temperature ends the episode,
                                # on top of time * max_episode_s (so that ending early never pays)
-    shaping_gamma: float = 1.0  # the shaping term is shaping_gamma * phi' - phi: set it to the
-                               # agent's discount (Ng et al. 1999); with phi' - phi and gamma < 1
-                               # the agent is paid (1 - gamma) phi per step for lingering in high-phi states
+    shaping_gamma: float | None = None  # the agent's discount; required when shaping is on
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
             v = getattr(self, f.name)
+            if v is None and f.name == "shaping_gamma":
+                continue
             if not (isinstance(v, (int, float)) and math.isfinite(v)):
                 raise ParameterError(f"reward.{f.name}: must be a finite number, got {v!r}")
-        if not 0.0 < self.shaping_gamma <= 1.0:
+        if self.shaping_gamma is None:
+            if self.shaping or self.shaping_thermal:
+                raise ParameterError("reward.shaping_gamma: required when shaping or shaping_thermal is on; "
+                                     "set it to the agent's discount factor (e.g. 0.99)")
+        elif not 0.0 < self.shaping_gamma <= 1.0:
             raise ParameterError(f"reward.shaping_gamma: must be in (0, 1], got {self.shaping_gamma!r}")
 
 
@@ -108,7 +123,10 @@ class TaskConfig:
         names = {f.name for f in dataclasses.fields(cls)}
         unknown = set(kw) - names
         if unknown:
-            raise ParameterError(f"unknown env argument(s): {', '.join(sorted(unknown))}")
+            bad = sorted(unknown)
+            # the wording of Python's own TypeError, which clients match (TorchRL's GymEnv drops frameskip on it)
+            raise UnknownParameterError(f"unknown env argument(s): {', '.join(bad)} "
+                                        f"(got an unexpected keyword argument {', '.join(map(repr, bad))})")
         if isinstance(kw.get("reward"), dict):
             kw["reward"] = _nested(RewardWeights, kw["reward"], "reward")
         if isinstance(kw.get("randomization"), dict):
@@ -124,7 +142,7 @@ def _nested(klass, d, name):
     names = {f.name for f in dataclasses.fields(klass)}
     unknown = set(d) - names
     if unknown:
-        raise ParameterError(f"unknown {name} key(s): {', '.join(sorted(unknown))}")
+        raise UnknownParameterError(f"unknown {name} key(s): {', '.join(sorted(unknown))}")
     d = {k: tuple(v) if isinstance(v, list) else v for k, v in d.items()}
     return klass(**d)
 
@@ -274,7 +292,7 @@ def task_k(task: Task, dt: float | None = None) -> TaskK:
         task.excursion_open_m, task.closed_m, task.hold_m, task.open_m, task.T_max_K, task.T_damage_K,
         task.warm_from_K, task.warm_to_K, cfg.t_hold_s, cfg.n_cycles, cfg.max_episode_s,
         cfg.dt_s if dt is None else dt, cfg.I_max_A, w.time, w.overheat, w.not_held, w.energy, w.shaping,
-        w.shaping_thermal, w.damage, w.shaping_gamma)))
+        w.shaping_thermal, w.damage, 1.0 if w.shaping_gamma is None else w.shaping_gamma)))
 
 
 def new_book(B: int, T_K) -> Book:
@@ -460,7 +478,8 @@ def potential(phase, cycle, excursion_m, T_K, task: Task):
     gripping phi = C k + u; releasing phi = C k + C - u (k = completed cycles); done
     phi = C (n_cycles + 1). Heating and closing while gripping, cooling and opening while
     releasing and completing cycles all raise phi; as phi depends only on the env state,
-    the shaping phi' - phi leaves the optimal policy unchanged (Ng et al. 1999).
+    the shaping ``shaping_gamma * phi' - phi`` with the agent's discount leaves the optimal
+    policy unchanged (Ng et al. 1999). Off by default (both weights 0: phi = 0).
     (Array wrapper of the compiled :func:`potential_1`.)
     """
     shape = np.broadcast_shapes(*(np.shape(a) for a in (phase, cycle, excursion_m, T_K)))
@@ -509,9 +528,12 @@ def advance(book: Book, prev_state: S.State, state: S.State, joule, task: Task, 
 def step_info(book: Book, out_row, i: int, final: bool) -> dict[str, Any]:
     """The info dict of env ``i`` after a step (the single env's info; the vector env's final_info),
     from its output row (:data:`OUTPUTS`) as a list of floats."""
-    info: dict[str, Any] = {"cost": out_row[O_COST], "episode_cost": out_row[O_EPISODE_COST],
-                            "current_A": out_row[O_CURRENT], "phase": PHASE_NAMES[int(out_row[O_PHASE])],
-                            "temperature_C": out_row[O_TEMPERATURE_C]}
+    # numpy scalars (float64 is a Python float subclass) and the phase as its index in PHASE_NAMES:
+    # readers of info keys such as TorchRL's need a dtype, and cannot batch strings
+    f64 = np.float64
+    info: dict[str, Any] = {"cost": f64(out_row[O_COST]), "episode_cost": f64(out_row[O_EPISODE_COST]),
+                            "current_A": f64(out_row[O_CURRENT]), "phase": np.int64(out_row[O_PHASE]),
+                            "temperature_C": f64(out_row[O_TEMPERATURE_C])}
     if out_row[O_CYCLE_DONE]:
         info["cycle"] = dict(zip(METRICS, out_row[O_METRICS:]))
     if final:

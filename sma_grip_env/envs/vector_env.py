@@ -41,6 +41,7 @@ class SMAGripVectorEnv(VectorEnv):
     """Batched SMAGrip (see :class:`~sma_grip_env.envs.grip_env.SMAGripEnv` for the task)."""
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 50, "autoreset_mode": AutoresetMode.SAME_STEP}
+    autoreset_mode = AutoresetMode.SAME_STEP  # also an attribute, as on Gymnasium's own vector envs (TorchRL reads it)
 
     def __init__(self, num_envs: int = 1, render_mode: str | None = None, parallel: bool = False,
                  **kwargs: Any) -> None:

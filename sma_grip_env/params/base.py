@@ -24,6 +24,12 @@ class ParameterError(ValueError):
     """A parameter set is invalid (unknown key, wrong type, non-physical value)."""
 
 
+class UnknownParameterError(ParameterError, TypeError):
+    """An unknown keyword argument (env argument or nested key): a TypeError too, as an
+    unexpected keyword argument is in Python and Gymnasium (clients such as TorchRL's
+    ``GymEnv`` retry without optional arguments like ``frameskip`` on a TypeError)."""
+
+
 @dataclass(frozen=True)
 class Source:
     """Where a parameter value comes from.
