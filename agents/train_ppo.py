@@ -175,6 +175,31 @@ def resolve_env_kwargs(env_id: str, cfg: PPOConfig, randomize: bool = False) -> 
     return kw
 
 
+# rl_zoo3's PPO keys that PPOConfig shares with it (same names, same meaning)
+ZOO_KEYS = ("n_envs", "n_timesteps", "policy", "n_steps", "batch_size", "n_epochs", "gamma", "gae_lambda",
+            "clip_range", "ent_coef", "vf_coef", "max_grad_norm", "normalize")
+
+
+def zoo_hyperparams(env_id: str, cfg: PPOConfig) -> dict[str, Any]:
+    """``cfg`` in rl-baselines3-zoo's own format (its hyperparams/ppo.yml entries): the same
+    PPO settings, ``policy_kwargs`` as the Python string the zoo evaluates, a linear schedule
+    as ``"lin_<lr>"``, and the env kwargs this script trains with (:func:`resolve_env_kwargs`).
+    The zoo's VecNormalize takes the same gamma (it passes ``gamma`` on, as this script does).
+    A ``warm_start`` has no zoo equivalent (the zoo cannot behaviour-clone): such an entry is
+    rejected, not silently trained from scratch."""
+    if cfg.warm_start:
+        raise ValueError(f"{env_id}: warm_start (behaviour cloning) has no rl_zoo3 equivalent; "
+                         "convert a from-scratch entry (e.g. configs/ppo-scratch.yaml)")
+    out: dict[str, Any] = {k: getattr(cfg, k) for k in ZOO_KEYS}
+    out["learning_rate"] = cfg.learning_rate if cfg.learning_rate_schedule == "constant" else f"lin_{cfg.learning_rate}"
+    kw = dict(cfg.policy_kwargs)
+    parts = [f"activation_fn=nn.{ACTIVATIONS[kw.pop('activation_fn', 'tanh')]}"]
+    parts = [f"{k}={kw[k]!r}" for k in sorted(kw)] + parts
+    out["policy_kwargs"] = f"dict({', '.join(parts)})"
+    out["env_kwargs"] = resolve_env_kwargs(env_id, cfg)
+    return out
+
+
 def repo_relative(path: str | Path) -> str:
     """``path`` relative to the repository when it lies inside it (resolved configs are shipped
     in runs/ and must not hold this machine's absolute paths), else as given."""

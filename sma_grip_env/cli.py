@@ -141,20 +141,20 @@ def _load_preset(name_or_path: str):
     return load_preset(name_or_path)
 
 
-def _ensure_parent(path: Path) -> None:
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise CLIError(f"cannot create directory {str(path.parent)!r}: {exc.strerror}") from None
+def _check_parent(flag: str, path: Path) -> None:
+    """An output file's directory must exist (it is not created: a typo fails before any work)."""
+    if not path.parent.is_dir():
+        raise CLIError(f"{flag} {str(path)!r}: directory {str(path.parent)!r} does not exist")
 
 
 # --------------------------------------------------------------------------- simulate
 
 def _simulate_args(p: argparse.ArgumentParser) -> None:
+    from .params import PRESETS
     from .system import SCENES
 
-    p.add_argument("--preset", default="thesis", metavar="NAME|FILE.yaml",
-                   help="built-in preset (thesis, default) or a YAML override file (default: %(default)s)")
+    p.add_argument("--preset", default="default", metavar="NAME|FILE.yaml",
+                   help=f"built-in preset ({', '.join(PRESETS)}) or a YAML override file (default: %(default)s)")
     p.add_argument("--scene", default="full", choices=sorted(SCENES), help="model fidelity (default: %(default)s)")
     g = p.add_argument_group("current input (a pulse from t = 0, or --profile)")
     g.add_argument("--current", type=nonnegative_float, metavar="AMPS", help="pulse current [A]")
@@ -197,12 +197,13 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     for flag, path in (("--out", args.out), ("--plot", args.plot)):
         if path is not None and path.is_dir():
             raise CLIError(f"{flag} {str(path)!r} is a directory, not a file name")
+        if path is not None:
+            _check_parent(flag, path)
     if args.plot is not None:
         _plot_format(args.plot)
 
     result = simulate(preset, profile, duration_s=args.duration, dt_s=args.dt, scene=args.scene,
                       reference=args.reference)
-    _ensure_parent(args.out)
     try:
         result.write_csv(args.out)
     except OSError as exc:
@@ -212,7 +213,6 @@ def cmd_simulate(args: argparse.Namespace) -> int:
                f"final tendon force {cols['tendon_force_N'][-1]:.4g} N, "
                f"peak temperature {max(cols['temperature_C']):.4g} °C")
     if args.plot is not None:
-        _ensure_parent(args.plot)
         try:
             _plot_run(cols, preset, args.plot)
         except OSError as exc:
@@ -461,6 +461,8 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     for flag, path in (("--json", args.json),):
         if path is not None and path.is_dir():
             raise CLIError(f"{flag} {str(path)!r} is a directory, not a file name")
+        if path is not None:
+            _check_parent(flag, path)
     if args.plots is not None and args.plots.exists() and not args.plots.is_dir():
         raise CLIError(f"--plots {str(args.plots)!r} is a file, not a directory")
     if args.tune:
@@ -505,7 +507,6 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         print(f"optimal: cycle-time lower bound {summaries['optimal']['cycle_time_bound_s_mean']:.3f} s "
               "(mean over the planned cycles)")
     if args.json is not None:
-        _ensure_parent(args.json)
         try:
             ev.write_json(summaries, args.json)
         except OSError as exc:
@@ -540,7 +541,6 @@ def _evaluate_tune(args: argparse.Namespace, env_kwargs: dict) -> int:
         print(f"{kind}: {best['settings']}  (cycle {best['cycle_time_s_mean']:.3f} s, peak "
               f"{best['peak_temperature_C_max']:.1f} °C, {res['evaluated']} settings tried)")
     if args.json is not None:
-        _ensure_parent(args.json)
         ev.write_json({k: {"best": r["best"], "evaluated": r["evaluated"]} for k, r in results.items()}, args.json)
         print(f"wrote {args.json}")
     return 0

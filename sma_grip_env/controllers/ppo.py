@@ -8,6 +8,10 @@ the ``VecNormalize`` statistics saved with ``vec_normalize.save(...)``. ``path``
   in the folder, then in ``best/`` and ``models/``); or
 * a ``.zip`` model file.
 
+A relative ``path`` that does not exist from the working directory is looked up from the
+repository root too, so the shipped ``runs/ppo-default`` is found from anywhere (e.g.
+inside a Ray Tune trial, whose working directory is the trial's folder).
+
 The statistics that belong to model ``<name>_model.zip`` / ``<name>.zip`` are
 ``<name>_vecnormalize.pkl`` (``best_model.zip`` -> ``best_vecnormalize.pkl``, as the
 training script writes them), else ``vecnormalize.pkl`` / ``vec_normalize.pkl``, else the
@@ -32,6 +36,7 @@ import numpy as np
 from .base import N_OBS, Controller
 
 MODEL_NAMES = ("best_model.zip", "model.zip", "final_model.zip")
+REPO_ROOT = Path(__file__).resolve().parents[2]   # the checkout (editable install) holding runs/
 STATS_NAMES = ("vecnormalize.pkl", "vec_normalize.pkl")
 
 
@@ -43,8 +48,10 @@ def find_policy_files(path: str | Path) -> tuple[Path, Path | None]:
     """(model.zip, VecNormalize stats or None) for a zip file or a run folder (see module doc).
     Raises :class:`PolicyNotFound` (a ValueError: the CLI reports it on one line, exit 2)."""
     p = Path(path)
+    if not p.exists() and not p.is_absolute() and (REPO_ROOT / p).exists():
+        p = REPO_ROOT / p
     if not p.exists():
-        raise PolicyNotFound(f"policy {str(p)!r} does not exist")
+        raise PolicyNotFound(f"policy {str(path)!r} does not exist")
     if p.is_file():
         if p.suffix.lower() != ".zip":
             raise PolicyNotFound(f"policy {str(p)!r} is not a .zip model file or a run folder")
