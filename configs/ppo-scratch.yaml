@@ -1,6 +1,7 @@
 # PPO from scratch on SMAGrip-v0 (docs/ppo.md: plateaus near 20 s per cycle, 1.4x optimal),
 # same layout as configs/ppo.yaml:
 #   agents/train_ppo.py --env-id SMAGrip-v0 --config configs/ppo-scratch.yaml --seed 0
+# configs/zoo/ppo.yml's SMAGrip-v0 entry (rl-baselines3-zoo) is generated from this one.
 SMAGrip-v0:
   n_envs: 16
   n_timesteps: !!float 1.5e6

@@ -1,5 +1,7 @@
-# PPO hyperparameters keyed by env id (rl-baselines3-zoo style).
-# Loaded and validated by agents/train_ppo.py (PPOConfig); unknown keys are errors.
+# PPO hyperparameters keyed by env id, for agents/train_ppo.py (PPOConfig; unknown keys are
+# errors). Not a file for rl-baselines3-zoo (warm_start and the activation names are ours):
+# configs/zoo/ppo.yml is the zoo's version, generated from this file and ppo-scratch.yaml by
+# agents/make_zoo_config.py (re-run it after editing; a test checks they agree).
 SMAGrip-v0:
   # The shipped policy (runs/ppo-default, docs/ppo.md): behaviour cloning of the optimal
   # planner with a 20 ms longer pulse (warm_start), then PPO; reproduced by

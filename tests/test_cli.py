@@ -121,6 +121,44 @@ def test_simulate_default_preset_and_yaml_override(tmp_path):
     assert len(read_csv(tmp_path / "y.csv")[1]) == 11
 
 
+def test_simulate_defaults_to_the_default_preset_like_evaluate(tmp_path, capsys):
+    """Issue 18: simulate and evaluate default to the same preset; --help names every preset."""
+    assert main(["simulate", "--current", "1.7", "--on-time", "0.2", "--duration", "0.2", "--dt", "0.05",
+                 "--out", str(tmp_path / "d.csv")]) == 0
+    assert "(preset default," in capsys.readouterr().out
+    assert main(["simulate", "--help"]) == 0
+    helptext = " ".join(capsys.readouterr().out.split())
+    assert f"built-in preset ({', '.join(PRESETS)})" in helptext and "uncalibrated" in helptext
+
+
+@pytest.mark.parametrize("flag", ["--out", "--plot"])
+def test_simulate_into_a_missing_directory_fails_before_any_work(tmp_path, capsys, flag):
+    missing = tmp_path / "absent" / "dir"
+    argv = sim_args(tmp_path / "r.csv", "--current", "1", "--on-time", "0.5")
+    argv += [flag, str(missing / ("r.csv" if flag == "--out" else "r.png"))]
+    assert_user_error(main(argv), err := capsys.readouterr().err)
+    assert "does not exist" in err and flag in err
+    assert not (tmp_path / "absent").exists() and not (tmp_path / "r.csv").exists()
+
+
+def test_evaluate_json_into_a_missing_directory_fails_before_any_work(tmp_path, capsys):
+    argv = ["evaluate", "--controller", "onoff", "--episodes", "1", "--json", str(tmp_path / "absent" / "r.json")]
+    assert_user_error(main(argv), capsys.readouterr().err)
+    assert not (tmp_path / "absent").exists()
+
+
+def test_policy_relative_path_is_found_from_another_working_directory(tmp_path, monkeypatch):
+    """`--policy runs/ppo-default` from a working directory elsewhere (a Ray Tune trial's
+    folder): found in the repository; a path that exists nowhere is still one clear error."""
+    from sma_grip_env.controllers.ppo import PolicyNotFound, find_policy_files
+
+    monkeypatch.chdir(tmp_path)
+    model, stats = find_policy_files("runs/ppo-default")
+    assert model.name == "best_model.zip" and model.is_file() and stats.name == "best_vecnormalize.pkl"
+    with pytest.raises(PolicyNotFound, match="does not exist"):
+        find_policy_files("runs/no-such-run")
+
+
 # --------------------------------------------------------------------------- design tools
 
 def test_design_json_reproduces_table_2_1_design_2(capsys):

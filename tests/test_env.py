@@ -600,3 +600,78 @@ def test_discounted_shaping_telescopes_with_shaping_gamma():
     assert total == pytest.approx(g**k * phi() - phi0, rel=1e-9, abs=1e-9)
     with pytest.raises(Exception, match="shaping_gamma"):
         gym.make("sma_grip_env:SMAGrip-v0", reward=dict(shaping_gamma=1.5))
+
+
+def _branch_returns(gamma, branch_cycle, branch_phase, lingerers, **kw):
+    """Discounted returns (agent discount ``gamma``) from the first step of ``branch_phase`` in
+    cycle ``branch_cycle`` of the tuned thermostat's episode: finishing with the thermostat,
+    and each lingering policy (never completing the episode); also every reward of the live
+    steps. The env is deterministic and pickles, so every branch starts from the same state."""
+    from sma_grip_env.controllers import make_controller
+
+    env = gym.make("sma_grip_env:SMAGrip-v0", **kw)
+    ctrl = make_controller("thermostat-tuned").reset(env)
+    obs, _ = env.reset(seed=0)
+    cycles, phase = 0, 0
+    while not (cycles == branch_cycle and PHASE_NAMES[phase] == branch_phase):
+        obs, _, _, _, info = env.step(ctrl.act(obs))
+        phase, cycles = info["phase"], cycles + ("cycle" in info)
+    snap = pickle.dumps((env, ctrl, obs))
+    returns, rewards, steps = {}, [], {}
+    for name, policy in [("finish", None), *lingerers.items()]:
+        env, ctrl, obs = pickle.loads(snap)
+        G, k = 0.0, 0
+        while True:
+            a = ctrl.act(obs) if policy is None else policy(obs)
+            obs, r, te, tr, info = env.step(a)
+            rewards.append(r)
+            G += gamma**k * r
+            k += 1
+            if te or tr:
+                break
+        finished = info["episode_metrics"]["cycles_completed"] == env.unwrapped.config.n_cycles
+        assert finished == (policy is None), name
+        returns[name], steps[name] = G, k
+    return returns, np.array(rewards), steps
+
+
+def _hover(target):
+    """Proportional current on closure progress: keeps the finger near ``target`` (between the
+    open and closed thresholds), so the cycle never completes."""
+    from sma_grip_env.controllers.base import OBS_PROGRESS
+
+    return lambda obs: np.array([np.clip(-1.0 + 8.0 * (target - obs[OBS_PROGRESS]), -1.0, 0.2)], dtype=np.float32)
+
+
+LINGER = {"off": lambda obs: np.array([-1.0], dtype=np.float32), "hover 0.95": _hover(0.95), "hover 0.7": _hover(0.7)}
+
+
+@pytest.mark.parametrize("gamma", [0.9, 0.99, 0.998, 1.0])
+def test_default_reward_never_pays_for_lingering(gamma):
+    """Issue 18: the registered env's reward is right for an agent with any discount. From the
+    start of the last cycle's grip and of its release, the discounted return of finishing is
+    above that of never finishing (no current; hovering short of closed; hovering half open),
+    and no live step pays (every reward <= -time * dt: nothing but the end stops the cost)."""
+    env = gym.make("sma_grip_env:SMAGrip-v0")
+    w, dt = env.unwrapped.config.reward, env.unwrapped.config.dt_s
+    assert (w.shaping, w.shaping_thermal) == (0.0, 0.0)         # shaping is an opt-in
+    for phase, lingerers in (("closing", LINGER), ("opening", {"hover 0.65": _hover(0.65), "hover 0.8": _hover(0.8)})):
+        returns, rewards, steps = _branch_returns(gamma, 2, phase, lingerers)
+        # the margin is time * dt * gamma^T_finish (1 - gamma^(T_linger - T_finish)) / (1 - gamma):
+        # strictly positive, and representable in floats where gamma^T_finish is
+        strict = gamma ** steps["finish"] > 1e-9
+        for name in lingerers:
+            assert returns[name] < returns["finish"] if strict else returns[name] <= returns["finish"], \
+                (phase, name, returns)
+        assert rewards.max() <= -w.time * dt + 1e-12
+
+
+def test_shaping_is_an_opt_in_with_the_agents_discount():
+    """Shaping without saying the agent's discount is refused (the trap of issue 18); with it,
+    the shaped reward pays on some steps (so the bound checked above is not vacuous)."""
+    for reward in ({"shaping": 1.0}, {"shaping_thermal": 0.5}):
+        with pytest.raises(ValueError, match="shaping_gamma"):
+            gym.make("sma_grip_env:SMAGrip-v0", reward=reward)
+    shaped = {"reward": {"shaping": 1.0, "shaping_thermal": 1.0, "shaping_gamma": 0.99}}
+    _, rewards, _ = _branch_returns(0.99, 2, "closing", {}, **shaped)
+    assert rewards.max() > 0.0

@@ -78,7 +78,7 @@ def test_smoke_training_writes_the_run_folder(tmp_path):
     # the resolved config: arguments, hyperparameters, env kwargs (with the derived shaping
     # discount = the agent's gamma), the wall time
     assert resolved["hyperparameters"]["n_envs"] == 4 and resolved["total_timesteps"] == 1024
-    assert resolved["env_kwargs"]["reward"]["shaping_gamma"] == 0.99
+    assert resolved["env_kwargs"]["reward"] == {"shaping": 1.0, "shaping_thermal": 1.0, "shaping_gamma": 0.99}
     assert resolved["env_kwargs"]["n_cycles"] == 1 and resolved["wall_time_s"] > 0
     rows = list(csv.DictReader((run / "evaluations.csv").open()))
     assert [int(r["timesteps"]) for r in rows][:2] == [512, 1024]
@@ -127,3 +127,37 @@ def test_shipped_policy_loads_and_completes_two_episodes():
     s = ev.summarize_episodes(run.episodes, run.task)
     assert s["episodes"] == 2 and s["cycles"] == 2 * 3
     assert s["overheat_episodes"] == 0 and s["success_rate"] == 1.0
+
+
+def test_resolved_config_paths_are_repo_relative():
+    assert tp.repo_relative(ROOT / "configs" / "ppo.yaml") == "configs/ppo.yaml"
+    assert tp.repo_relative(str(ROOT / "runs")) == "runs"
+    args = tp.parse_args([])
+    assert (tp.repo_relative(args.config), tp.repo_relative(args.runs_dir)) == ("configs/ppo.yaml", "runs")
+
+
+def _strings(node):
+    if isinstance(node, dict):
+        for v in node.values():
+            yield from _strings(v)
+    elif isinstance(node, list):
+        for v in node:
+            yield from _strings(v)
+    elif isinstance(node, str):
+        yield node
+
+
+@pytest.mark.parametrize("run", ["ppo-default", "ppo-default-rand"])
+def test_shipped_configs_say_what_the_policy_was_trained_with(run):
+    """runs/*/config.yaml: no absolute path of any machine, and the full reward of training
+    (the env's default since issue 18 is no shaping): loading it reproduces the training env."""
+    import gymnasium as gym
+
+    from sma_grip_env.controllers.ppo import PPOController
+
+    data = yaml.safe_load((ROOT / "runs" / run / "config.yaml").read_text())
+    assert not [v for v in _strings(data) if v.startswith("/") or ":\\" in v]
+    ctrl = PPOController(ROOT / "runs" / run)
+    assert ctrl.train_env_kwargs["reward"] == {"shaping": 1.0, "shaping_thermal": 1.0, "shaping_gamma": 0.998}
+    w = gym.make("sma_grip_env:SMAGrip-v0", **ctrl.train_env_kwargs).unwrapped.config.reward
+    assert (w.shaping, w.shaping_thermal, w.shaping_gamma) == (1.0, 1.0, 0.998)
