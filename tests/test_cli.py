@@ -62,7 +62,8 @@ def test_no_subcommand_is_a_usage_error(capsys):
 # --------------------------------------------------------------------------- simulate
 
 def test_simulate_pulse_writes_csv_and_summary(tmp_path, capsys):
-    out = tmp_path / "sub" / "run.csv"  # parent directory is created
+    out = tmp_path / "sub" / "run.csv"  # into an existing directory (a missing one is an error, issue 18)
+    out.parent.mkdir()
     assert main(sim_args(out, "--current", "2", "--on-time", "0.5")) == 0
     header, rows = read_csv(out)
     assert header == HEADER == ",".join(COLUMNS)
@@ -105,6 +106,7 @@ def test_simulate_reference_short(tmp_path):
 
 def test_simulate_plot_writes_png(tmp_path, capsys):
     out, png = tmp_path / "run.csv", tmp_path / "plots" / "run.png"
+    png.parent.mkdir()
     assert main(sim_args(out, "--current", "2", "--on-time", "0.5", "--plot", str(png))) == 0
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert png.stat().st_size > 10_000

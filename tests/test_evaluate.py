@@ -48,6 +48,7 @@ def test_list(capsys):
 
 def test_json_schema_and_table(tmp_path, capsys):
     path = tmp_path / "out" / "summary.json"
+    path.parent.mkdir()
     code = main(["evaluate", "--controller", "thermostat,optimal", *FAST, "--seed", "4", "--json", str(path)])
     out = capsys.readouterr().out
     assert code == 0

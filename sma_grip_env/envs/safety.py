@@ -12,7 +12,7 @@ these wrappers do the same for the single env and the native vector env::
     >>> env = SafetyGymnasiumStep(gym.make("sma_grip_env:SMAGrip-v0"))
     >>> obs, info = env.reset(seed=0)
     >>> obs, reward, cost, terminated, truncated, info = env.step(env.action_space.high)
-    >>> cost, cost == info["cost"]
+    >>> cost, bool(cost == info["cost"])
     (0.0, True)
 
 Clients: code that calls ``safety_gymnasium.make(...)`` and unpacks six values — SafePO's
