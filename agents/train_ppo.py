@@ -158,6 +158,58 @@ def load_config(path: str, env_id: str) -> PPOConfig:
     return PPOConfig(**entry)
 
 
+PRESET_OF = {"SMAGrip-v0": "default", "SMAGripThesis-v0": "thesis"}
+# the reward shaping every run trains with (the env's default is no shaping: RewardWeights)
+SHAPING = {"shaping": 1.0, "shaping_thermal": 1.0}
+
+
+def resolve_env_kwargs(env_id: str, cfg: PPOConfig, randomize: bool = False) -> dict[str, Any]:
+    """The env kwargs a run trains with, all explicit (config.yaml ``env_kwargs``): the env id's
+    preset, the config's ``env_kwargs``, and the potential-based shaping on with
+    ``shaping_gamma`` = the agent's gamma (policy-invariant only with the agent's discount,
+    Ng et al. 1999) unless the config's ``env_kwargs.reward`` says otherwise."""
+    kw = {"preset": PRESET_OF[env_id], **cfg.env_kwargs}
+    kw["reward"] = {**SHAPING, "shaping_gamma": cfg.gamma, **dict(kw.get("reward") or {})}
+    if randomize:
+        kw["randomization"] = True
+    return kw
+
+
+# rl_zoo3's PPO keys that PPOConfig shares with it (same names, same meaning)
+ZOO_KEYS = ("n_envs", "n_timesteps", "policy", "n_steps", "batch_size", "n_epochs", "gamma", "gae_lambda",
+            "clip_range", "ent_coef", "vf_coef", "max_grad_norm", "normalize")
+
+
+def zoo_hyperparams(env_id: str, cfg: PPOConfig) -> dict[str, Any]:
+    """``cfg`` in rl-baselines3-zoo's own format (its hyperparams/ppo.yml entries): the same
+    PPO settings, ``policy_kwargs`` as the Python string the zoo evaluates, a linear schedule
+    as ``"lin_<lr>"``, and the env kwargs this script trains with (:func:`resolve_env_kwargs`).
+    The zoo's VecNormalize takes the same gamma (it passes ``gamma`` on, as this script does).
+    A ``warm_start`` has no zoo equivalent (the zoo cannot behaviour-clone): such an entry is
+    rejected, not silently trained from scratch."""
+    if cfg.warm_start:
+        raise ValueError(f"{env_id}: warm_start (behaviour cloning) has no rl_zoo3 equivalent; "
+                         "convert a from-scratch entry (e.g. configs/ppo-scratch.yaml)")
+    out: dict[str, Any] = {k: getattr(cfg, k) for k in ZOO_KEYS}
+    out["learning_rate"] = cfg.learning_rate if cfg.learning_rate_schedule == "constant" else f"lin_{cfg.learning_rate}"
+    kw = dict(cfg.policy_kwargs)
+    parts = [f"activation_fn=nn.{ACTIVATIONS[kw.pop('activation_fn', 'tanh')]}"]
+    parts = [f"{k}={kw[k]!r}" for k in sorted(kw)] + parts
+    out["policy_kwargs"] = f"dict({', '.join(parts)})"
+    out["env_kwargs"] = resolve_env_kwargs(env_id, cfg)
+    return out
+
+
+def repo_relative(path: str | Path) -> str:
+    """``path`` relative to the repository when it lies inside it (resolved configs are shipped
+    in runs/ and must not hold this machine's absolute paths), else as given."""
+    p = Path(path).resolve()
+    try:
+        return p.relative_to(ROOT).as_posix()
+    except ValueError:
+        return str(path)
+
+
 def parse_args(argv=None) -> Args:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     for f in dataclasses.fields(Args):
@@ -263,16 +315,12 @@ def main(argv=None) -> int:
     cfg = load_config(args.config, args.env_id)
     args = resolve_warm_start(args, cfg)
     total = int(args.total_timesteps or cfg.n_timesteps)
-    preset = {"SMAGrip-v0": "default", "SMAGripThesis-v0": "thesis"}[args.env_id]
-    env_kwargs = {"preset": preset, **cfg.env_kwargs}
-    # potential-based shaping stays policy-invariant only as gamma phi' - phi with the agent's gamma
-    env_kwargs["reward"] = {"shaping_gamma": cfg.gamma, **dict(env_kwargs.get("reward") or {})}
-    if args.randomize:
-        env_kwargs["randomization"] = True
+    env_kwargs = resolve_env_kwargs(args.env_id, cfg, args.randomize)
     name = args.run_name or f"ppo-{args.env_id.split('-')[0]}-s{args.seed}{'-rand' if args.randomize else ''}"
     out = Path(args.runs_dir) / name
     out.mkdir(parents=True, exist_ok=True)
-    resolved = {"args": dataclasses.asdict(args), "env_id": args.env_id, "env_kwargs": env_kwargs,
+    args_out = {**dataclasses.asdict(args), "config": repo_relative(args.config), "runs_dir": repo_relative(args.runs_dir)}
+    resolved = {"args": args_out, "env_id": args.env_id, "env_kwargs": env_kwargs,
                 "hyperparameters": dataclasses.asdict(cfg), "total_timesteps": total}
     (out / "config.yaml").write_text(yaml.safe_dump(resolved, sort_keys=False))
 
