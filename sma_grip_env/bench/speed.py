@@ -17,11 +17,13 @@ where the process may use more than one CPU, with its threaded step (``parallel=
 from __future__ import annotations
 
 import os
+import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
 
 import gymnasium as gym
+
 import numba
 import numpy as np
 
@@ -107,12 +109,26 @@ def _paired(peer, peer_name: str, subjects: list[tuple[str, int, object]], round
     return rows
 
 
+FIRST_PASS_YAML = """base: default
+force: {k_t_N_m: .inf}
+finger: {contact_stiffness_Nm_per_rad: 0.0}
+kinetics: {stress_shift_M_K_per_MPa: 0.0, stress_shift_A_K_per_MPa: 0.0}
+"""
+
+
 def run(steps: int = 20000, vector_steps: int = 100, scenes=("full", "fast", "quasistatic"),
         vector_sizes=(64, 1024), rounds: int = 9) -> list[SpeedRow]:
     cart = _Single(gym.make("CartPole-v1"), steps)
     singles = [("Pendulum-v1", 1, _Single(gym.make("Pendulum-v1"), steps))]
     singles += [(f"SMAGrip-v0 scene={sc}", 1, _Single(gym.make("sma_grip_env:SMAGrip-v0", scene=sc), steps))
                 for sc in scenes]
+    with tempfile.TemporaryDirectory() as tmp:
+        # what the second-pass physics costs (docs/model.md §2.4, §2.10, §3.2): the same preset
+        # with the rigid tendon, no contact stops and stress-free transformation temperatures
+        plain = Path(tmp) / "default-first-pass.yaml"
+        plain.write_text(FIRST_PASS_YAML)
+        singles.append(("SMAGrip-v0 scene=full, no compliance/contact/stress shift", 1,
+                        _Single(gym.make("sma_grip_env:SMAGrip-v0", preset=str(plain)), steps)))
     rows = _paired(cart, "CartPole-v1", singles, rounds)
     for n in vector_sizes:
         cv = _Vector(gym.make_vec("CartPole-v1", num_envs=n, vectorization_mode="vector_entry_point"),
