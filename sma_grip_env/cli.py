@@ -568,8 +568,10 @@ def cmd_validate(args: argparse.Namespace) -> int:
     preset = _load_preset(args.preset)
     get_scene(args.scene)
     for flag, path in (("--plot", args.plot), ("--json", args.json)):
-        if path is not None and path.is_dir():
-            raise CLIError(f"{flag} {str(path)!r} is a directory, not a file name")
+        if path is not None:
+            if path.is_dir():
+                raise CLIError(f"{flag} {str(path)!r} is a directory, not a file name")
+            _check_parent(flag, path)
     fmt = _plot_format(args.plot) if args.plot is not None else None
     traj = cal.simulate_experiment(preset, args.scene, args.dt)
     measured = cal.measure(traj)
@@ -584,12 +586,10 @@ def cmd_validate(args: argparse.Namespace) -> int:
     missed = [r["quantity"] for r in rows if r["within"] is False]
     print("all quantities within their bands" if not missed else f"outside the band: {', '.join(missed)}")
     if args.json is not None:
-        _ensure_parent(args.json)
         _write_text_atomic(args.json, json.dumps({"preset": preset.name, "scene": args.scene, "dt_s": args.dt,
                                                   "measured": measured, "rows": rows}, indent=1, default=float))
         print(f"wrote {args.json}")
     if args.plot is not None:
-        _ensure_parent(args.plot)
         tmp = args.plot.with_name(f".{args.plot.name}.tmp")
         try:
             cal.plot_experiment(traj, measured, preset, tmp, fmt=fmt)

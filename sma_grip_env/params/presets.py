@@ -224,14 +224,17 @@ UNCALIBRATED = Preset(
 #: 3 s from delta0 = 90 mm) by ``agents/calibrate.py``; docs/validation.md has the
 #: comparison. Ranges are those of ``sma_grip_env.calibration.FIT_PARAMETERS``.
 DEFAULT_FITTED: dict[str, float] = {
-    "thermal.c_J_kgK": 462.0,
-    "thermal.convection_scale": 0.567,
-    "finger.E_Pa": 49.4e6,
-    "finger.relax_stiffness_ratio": 2.77,
-    "finger.relax_flow_angle_rad": 0.0185,
-    "force.tau_Ms_cr_Pa": 109e6,
-    "force.tau_Mf_cr_Pa": 118e6,
-    "force.gamma_L": 0.0575,
+    "thermal.c_J_kgK": 476.0,
+    "thermal.convection_scale": 0.312,
+    "finger.E_Pa": 55.7e6,
+    "finger.relax_stiffness_ratio": 2.98,
+    "finger.relax_flow_angle_rad": 0.0163,
+    "force.tau_Ms_cr_Pa": 62.4e6,
+    "force.tau_Mf_cr_Pa": 132e6,
+    "force.gamma_L": 0.0576,
+    "force.k_t_N_m": 2250.0,
+    "kinetics.stress_shift_M_K_per_MPa": 0.0325,
+    "kinetics.stress_shift_A_K_per_MPa": 0.00843,
 }
 _FIT = "fitted to thesis Table 5.3 / section 5.3 (agents/calibrate.py, docs/validation.md)"
 DEFAULT_SOURCES: dict[str, Source] = {**UNCALIBRATED_SOURCES}
