@@ -282,6 +282,17 @@ def plots(preset, traj: dict, measured: dict, out: Path) -> None:
     plt.close(fig)
 
 
+def _portable(value):
+    """A path inside the repository as a repo-relative string (shipped JSON holds no machine paths)."""
+    if isinstance(value, str) and value.startswith(("/", "~")):
+        p = Path(value).expanduser().resolve()
+        try:
+            return str(p.relative_to(ROOT))
+        except ValueError:
+            return p.name
+    return value
+
+
 def parse_args(argv=None) -> Args:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     for f in dataclasses.fields(Args):
@@ -301,7 +312,7 @@ def main(argv=None) -> dict:
     base = load_preset(a.preset)
     flat = base.flat()
     t0 = time.time()
-    result: dict = {"args": dataclasses.asdict(a)}
+    result: dict = {"args": {k: _portable(v) for k, v in dataclasses.asdict(a).items()}}
     if a.fit:
         if a.start == "documented":
             start = DOCUMENTED_START

@@ -401,14 +401,18 @@ def finger_force_displacement(preset: str | Preset = "default", pull_mm: float =
     for ``hold_s``, returns to 0 in ``return_s`` and rests ``rest_s``; the default timing
     follows the integration test (close in ~3 s, held ~8 s, bias over ~20 s).
 
-    Returns arrays ``t_s``, ``stage_mm``, ``excursion_mm`` (the tendon actually pulled in),
+    The stage pulls through the preset's tendon, whose stretch F / k_t takes part of the
+    stage travel. Returns arrays ``t_s``, ``stage_mm``, ``excursion_mm`` (the tendon's
+    geometric excursion Delta(theta)),
     ``force_N`` (tendon force, >= 0: a slack tendon carries none) and ``phase`` (0 pull,
     1 hold, 2 return, 3 rest).
     """
     pre = load_preset(preset)
     model = S.build_model(pre.params, "full")
+    # the stage pulls through the preset's tendon (series compliance, docs/model.md §2.4)
+    c_t = model.force.c_t
     fo = S.ForceK(model=0, delta0=_STAGE_SPAN_M, k=stage_N_m, delta_max=_STAGE_SPAN_M, grid0=0.0, dgrid=1.0,
-                  table=np.zeros(2), c_t=0.0)
+                  table=np.zeros(2), c_t=c_t)
     seg = [(pull_s, 0.0, pull_mm), (hold_s, pull_mm, pull_mm), (return_s, pull_mm, 0.0), (rest_s, 0.0, 0.0)]
     t, u, ph = [0.0], [0.0], [0]
     for i, (dur, a, b) in enumerate(seg):
@@ -426,7 +430,7 @@ def finger_force_displacement(preset: str | Preset = "default", pull_mm: float =
     _stage_kernel(y0.copy(), u, dt_s, S.n_substeps(dt_s, model), model.finger, fo, True, model.relax, Y)
     theta = fg.theta_from_q(Y[:, 0:3])
     exc = fg.tendon_excursion(theta, model.finger)
-    F = np.maximum(0.0, stage_N_m * (u - exc))
+    F = np.maximum(0.0, (u - exc) / (1.0 / stage_N_m + c_t))
     return {"t_s": t, "stage_mm": u * 1e3, "excursion_mm": exc * 1e3, "force_N": F, "phase": np.array(ph)}
 
 
@@ -522,7 +526,7 @@ def plot_experiment(traj: dict[str, np.ndarray], measured: dict[str, float], pre
     FigureCanvasAgg(fig)
     ax, bx = fig.subplots(1, 2)
     kB = int(np.argmin(traj["delta_mm"]))
-    for k, label, color in ((0, "A (t = 0)", "tab:blue"), (kB, f"B (t = {traj['t_s'][kB]:.2f} s)", "tab:red")):
+    for k, label, color in ((0, "A (t = 0)", "tab:blue"), (kB, f"B (most closed, t = {traj['t_s'][kB]:.2f} s)", "tab:red")):
         pts = fg.joint_positions(traj["theta_rad"][k], model.finger) * 1e3
         base = np.array([[0.0, 0.0]])
         chain = np.concatenate([base, pts])
@@ -536,7 +540,7 @@ def plot_experiment(traj: dict[str, np.ndarray], measured: dict[str, float], pre
     ax.set_title(f"tip at B {measured['tip_error_mm']:.1f} mm from the thesis; Θ_B {measured['Theta_deg']:.1f}°, "
                  f"Θ_A {measured['Theta_A_deg']:.1f}°", fontsize=9)
     ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=7, loc="lower left")
+    ax.legend(fontsize=7, loc="upper right")
     t, d = traj["t_s"], traj["delta_mm"]
     bx.plot(t, d, color="k", lw=1.2, label="model: coil stretch δ")
     for name, (tp, dv) in THESIS_DELTA_MM.items():

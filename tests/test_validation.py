@@ -4,8 +4,9 @@ and 5.1.1 (docs/validation.md has every number with its error).
 
 These tests pin the calibrated behaviour: a later change of the physics or of the preset
 that breaks agreement with the experiment fails here. Thesis values are copied from the
-thesis tables they cite; the acceptance bands are those of the calibration issue
-(activation and cooling time, stroke within 10 %, bias distance within 25 %). Each
+thesis tables they cite; the acceptance bands are those of the fidelity issue (stroke,
+activation and cooling time within 5 %, bias distance within 15 %, bias speed within 25 %,
+tip within 3 mm, Theta within 5 %, Theta at A within 10 deg, no joint in contact). Each
 experiment is simulated once per module (scene ``fast``, dt = 0.02 s: within 0.1 % of the
 full scene at 0.01 s for these quantities, see docs/validation.md).
 """
@@ -29,6 +30,7 @@ COOLING_S = 8.10         # Table 5.3 cooling time (bias motion from t = 11.10 s)
 BIAS_SPEED_MM_S = 0.74   # section 5.3 maximum bias speed
 TIP_MM = (8.27, 13.02)   # Table 5.3 (Q_x, Q_y)
 THETA_DEG = 248.52       # Table 5.3
+THETA_A_DEG = 57.0       # section 5.3: orientation at A
 
 
 @pytest.fixture(scope="module")
@@ -37,57 +39,94 @@ def experiment():
 
 
 def test_point_A_initial_martensite_stretch(experiment):
-    """Section 5.3: the cold coil pulls the finger 11.1 mm (delta_M = 78.9 mm), point A of Fig. 5.1b."""
+    """Section 5.3: the cold coil pulls the finger to A, delta_M = 78.9 mm, at Theta = 57 deg
+    (within 10 deg; pinned 55.1 deg). The coil stretch includes the tendon's: the geometric
+    pull is only 8.6 mm of the 11.1 (docs/model.md §2.4)."""
     assert experiment["delta_M_mm"] == pytest.approx(DELTA_M_MM, abs=0.5)
+    assert experiment["Theta_A_deg"] == pytest.approx(THETA_A_DEG, abs=10.0)
+    assert experiment["Theta_A_deg"] == pytest.approx(55.14, abs=0.3)
+    assert experiment["pull_A_mm"] == pytest.approx(8.63, abs=0.1)
 
 
 def test_actuation_stroke_table_5_3(experiment):
-    """Table 5.3 actuation stroke 33.39 mm within 10 % (pinned: 33.57 mm)."""
-    assert experiment["stroke_mm"] == pytest.approx(STROKE_MM, rel=0.10)
-    assert experiment["stroke_mm"] == pytest.approx(33.57, abs=0.3)
+    """Table 5.3 actuation stroke 33.39 mm within 5 % (pinned: 33.16 mm)."""
+    assert experiment["stroke_mm"] == pytest.approx(STROKE_MM, rel=0.05)
+    assert experiment["stroke_mm"] == pytest.approx(33.16, abs=0.2)
     assert experiment["delta_A_mm"] == pytest.approx(45.51, abs=1.0)  # point B
 
 
 def test_bias_distance_table_5_3(experiment):
-    """Table 5.3 bias distance 15.17 mm within 25 % (pinned: 13.93 mm at t = 35 s, point C)."""
-    assert experiment["bias_distance_mm"] == pytest.approx(BIAS_MM, rel=0.25)
-    assert experiment["bias_distance_mm"] == pytest.approx(13.93, abs=0.5)
-    assert experiment["delta_C_mm"] == pytest.approx(60.68, abs=2.5)
+    """Table 5.3 bias distance 15.17 mm within 15 % (pinned: 15.32 mm at t = 35 s, point C)."""
+    assert experiment["bias_distance_mm"] == pytest.approx(BIAS_MM, rel=0.15)
+    assert experiment["bias_distance_mm"] == pytest.approx(15.32, abs=0.3)
+    assert experiment["delta_C_mm"] == pytest.approx(60.68, abs=1.0)
 
 
 def test_activation_time_table_5_3(experiment):
-    """Table 5.3 activation time 3.25 s (closing ends 0.25 s after the current) within 10 %."""
-    assert experiment["activation_time_s"] == pytest.approx(ACTIVATION_S, rel=0.10)
+    """Table 5.3 activation time 3.25 s (closing ends 0.25 s after the current) within 5 %."""
+    assert experiment["activation_time_s"] == pytest.approx(ACTIVATION_S, rel=0.05)
     assert experiment["xi_at_pulse_end"] == pytest.approx(1.0)  # fully transformed by the end of the pulse
 
 
 def test_cooling_time_table_5_3(experiment):
-    """Table 5.3 cooling time 8.10 s (bias motion takes off at t = 11.10 s) within 10 %; the
+    """Table 5.3 cooling time 8.10 s (bias motion takes off at t = 11.10 s) within 5 %; the
     cycle (activation + cooling, section 5.3: 11.35 s) follows."""
-    assert experiment["cooling_time_s"] == pytest.approx(COOLING_S, rel=0.10)
-    assert experiment["cycle_time_s"] == pytest.approx(11.35, rel=0.10)
+    assert experiment["cooling_time_s"] == pytest.approx(COOLING_S, rel=0.05)
+    assert experiment["cycle_time_s"] == pytest.approx(11.35, rel=0.05)
 
 
-def test_bias_speed_section_5_3_known_gap(experiment):
-    """Section 5.3 maximum bias speed 0.74 mm/s: out of the model's reach (it follows the
-    latent-heat-limited A->M transformation, ~1.2 mm/s; matching 0.74 costs the bias
-    distance and needs convection below the plausible range, docs/validation.md). Pinned,
-    and bounded so that it does not drift further away."""
-    assert experiment["bias_speed_max_mm_s"] == pytest.approx(1.19, abs=0.1)
-    assert experiment["bias_speed_max_mm_s"] < 2.5 * BIAS_SPEED_MM_S
+def test_bias_speed_section_5_3(experiment):
+    """Section 5.3 maximum bias speed 0.74 mm/s within 25 % (pinned 0.758 mm/s): the
+    stress-shifted Ms starts the A->M return early under the held load while the weak
+    convection of a coil makes it slow (docs/validation.md §1.3)."""
+    assert experiment["bias_speed_max_mm_s"] == pytest.approx(BIAS_SPEED_MM_S, rel=0.25)
+    assert experiment["bias_speed_max_mm_s"] == pytest.approx(0.758, abs=0.03)
 
 
-def test_tip_pose_table_5_3_known_gap(experiment):
-    """Table 5.3 tip (8.27, 13.02) mm, 248.52 deg: out of reach of the PRBM tendon law
-    Delta = sum r_i theta_i. The thesis's own pair (Delta_B = 44.49 mm, Theta_B = 248.52 deg)
-    needs a mean arm of 10.26 mm, the model's r_i = H_r - t_i/2 are 8.97 mm, so matching the
-    stroke curls the model finger to Theta ~ Delta_B / r = 284 deg. Pinned."""
+def test_tip_pose_table_5_3(experiment):
+    """Table 5.3 tip (8.27, 13.02) mm within 3 mm and Theta 248.52 deg within 5 % (pinned
+    2.67 mm, 249.5 deg). With a rigid tendon the thesis's own pair (Delta_B = 44.49 mm of coil
+    travel, Theta_B = 248.52 deg) needs a mean arm of 10.26 mm against the geometric 8.97 mm:
+    the difference is the tendon's stretch, F_B / k_t."""
     r_mean = float(np.mean(DEFAULT.params.finger.r_m))
     thesis_arm = (90.0 - 45.51) * 1e-3 / math.radians(THETA_DEG)
     assert thesis_arm > 1.1 * r_mean
-    exc_B = 90.0 - experiment["delta_A_mm"]
-    assert experiment["Theta_deg"] == pytest.approx(math.degrees(exc_B * 1e-3 / r_mean), abs=3.0)
-    assert experiment["tip_error_mm"] == pytest.approx(16.6, abs=1.0)
+    assert experiment["tip_error_mm"] < 3.0
+    assert experiment["tip_error_mm"] == pytest.approx(2.67, abs=0.2)
+    assert experiment["Theta_deg"] == pytest.approx(THETA_DEG, rel=0.05)
+    # coil travel = geometric excursion + tendon stretch: 90 - delta_A = r . theta_B + F_B / k_t
+    k_t = DEFAULT.params.force.k_t_N_m
+    exc_B = float(np.sum(DEFAULT.params.finger.r_m * np.radians(experiment["theta_B_deg"])))
+    assert (90.0 - experiment["delta_A_mm"]) * 1e-3 == pytest.approx(exc_B + experiment["force_B_N"] / k_t, abs=1e-6)
+
+
+def test_joints_stay_inside_their_contact_angles(experiment):
+    """Section 5.3: "the flexure joints still have some room for greater bending, which
+    indicates that the end effector is held in equilibrium due to the joint stiffness rather
+    than from physical contact": every joint stays below L_f,i / (H - t_i) throughout the run
+    (pinned: 7.1 deg of room at the closest)."""
+    assert experiment["contact_margin_deg"] > 0.0
+    assert experiment["contact_margin_deg"] == pytest.approx(7.14, abs=0.3)
+
+
+def test_validate_command_prints_the_comparison(tmp_path, capsys):
+    """`sma-grip validate` runs the chapter 5 protocol and prints every Table 5.3 quantity with
+    its band; --json and --plot write their files."""
+    from sma_grip_env.cli import main
+
+    js, png = tmp_path / "v.json", tmp_path / "v.png"
+    assert main(["validate", "--scene", "fast", "--dt", "0.02", "--json", str(js), "--plot", str(png),
+                 "--strict"]) == 0
+    out = capsys.readouterr().out
+    for key in cal.THESIS_EXPERIMENT:
+        assert key in out
+    assert "all quantities within their bands" in out
+    import json
+
+    data = json.loads(js.read_text())
+    assert data["measured"]["stroke_mm"] == pytest.approx(33.16, abs=0.2)
+    assert png.stat().st_size > 10_000
+    assert main(["validate", "--plot", str(tmp_path / "missing" / "v.png")]) == 2
 
 
 def test_fitted_values_in_their_ranges_and_marked_fitted():

@@ -40,7 +40,7 @@ def _r(x: np.ndarray) -> list[float]:
 # coarse grids, and the refinement around the best coarse point
 def _onoff_coarse(task) -> list[dict[str, float]]:
     I_max = task.config.I_max_A
-    return _grid(current_A=_r(np.linspace(0.4, 1.0, 7) * I_max), on_time_s=_r(np.arange(0.5, 6.0 + 1e-9, 0.1)))
+    return _grid(current_A=_r(np.linspace(0.3, 1.0, 8) * I_max), on_time_s=_r(np.arange(0.5, 12.0 + 1e-9, 0.1)))
 
 
 def _onoff_fine(best, task) -> list[dict[str, float]]:
@@ -61,7 +61,7 @@ def _pwm_fine(best, task) -> list[dict[str, float]]:
 
 
 def _thermostat_coarse(task) -> list[dict[str, float]]:
-    return _grid(close_offset_K=_r(np.arange(-12.0, 8.0 + 1e-9, 1.0)), hold_offset_K=_r(np.arange(-8.0, 6.0 + 1e-9, 2.0)),
+    return _grid(close_offset_K=_r(np.arange(-12.0, 8.0 + 1e-9, 1.0)), hold_offset_K=_r(np.arange(-20.0, 6.0 + 1e-9, 2.0)),
                  band_K=[0.5, 1.0, 2.0, 4.0])
 
 

@@ -241,8 +241,9 @@ DEFAULT_SOURCES: dict[str, Source] = {**UNCALIBRATED_SOURCES}
 DEFAULT_SOURCES.update({
     "thermal.c_J_kgK": T(_FIT, "fitted", "range 450-840 J/kgK: Dulong-Petit 6R/M = 468, calorimetry ~450-550, "
                          "Dynalloy/thesis 836.8 the upper end; 1.7 A for 3 s cannot transform the wire with 836.8"),
-    "thermal.convection_scale": T(_FIT, "fitted", "range 0.5-1.5 x Churchill-Chu (coil shielding / drafts): "
-                                  "h about 30 W/m2K at 50 K above ambient"),
+    "thermal.convection_scale": T(_FIT, "fitted", "range 0.3-1.5 x Churchill-Chu of the straight wire (0.33: "
+                                  "Churchill-Chu at the coil's outer diameter, the coil cooling as one cylinder): h "
+                                  "about 16-18 W/m2K at 50-100 K above ambient"),
     "finger.E_Pa": T(_FIT, "fitted", "range 25-80 MPa: the relaxed (long-time) modulus of the SLS flexures; the "
                      "data-sheet flexural modulus 78.7 MPa (a ~1 min test) is the upper end"),
     "finger.relax_stiffness_ratio": T(_FIT, "fitted", "range 0.5-100 (log): Maxwell-branch stiffness / relaxed "
@@ -255,6 +256,14 @@ DEFAULT_SOURCES.update({
     "force.tau_Mf_cr_Pa": T(_FIT, "fitted", "range 60-200 MPa (Table 3.1: 114; Brinson 170 MPa tensile = 98 shear)"),
     "force.gamma_L": T(_FIT, "fitted", "range 0.02-0.12 (Table 3.1: 0.05); detwinning lasts to ~80 mm as the "
                        "thesis's coils did (section 3.5)"),
+    "force.k_t_N_m": T(_FIT, "fitted", "range 500-50000 N/m (log): series stiffness of the tendon path; ~200 mm of "
+                       "0.5 mm nylon line is 2-3 N/mm (the chapter 5 tendon is not named; chapter 2's coated copper "
+                       "~40 N/mm)"),
+    "kinetics.stress_shift_M_K_per_MPa": T(_FIT, "fitted", "range 0-0.35 K/MPa of nominal coil shear stress; "
+                                           "literature NiTi 0.17-0.35 (5-10 MPa/K tensile): the fit's effective "
+                                           "value is ~10x lower (docs/validation.md §1.2)"),
+    "kinetics.stress_shift_A_K_per_MPa": T(_FIT, "fitted", "range 0-0.35 K/MPa: heating curve shifts less than "
+                                           "the cooling one (Brinson: C_A 13.8 vs C_M 8 MPa/K)"),
 })
 
 def _nested(flat: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
