@@ -153,9 +153,19 @@ def build_model(params: ModelParams, scene: str | Scene = "full") -> Model:
         table = np.zeros_like(grid)
     force = ForceK(model=FORCE_MODELS[fo.model], delta0=fo.delta0_m, k=fo.k_N_m, delta_max=fo.delta_max_m,
                    grid0=0.0, dgrid=float(grid[1] - grid[0]), table=table)
+    for xi in (0.0, 1.0):
+        theta, ok = _equilibrium_status(xi, np.zeros(3), fm, force)
+        if not ok or not np.all(np.abs(theta) < 2 * math.pi):
+            raise ParameterError(f"the finger has no static equilibrium with the wire at xi = {xi:g} (tendon force "
+                                 "and gravity against the flexures: the preset cannot hold a pose)")
     return Model(params=params, scene=sc, finger=fm, thermal=thermal.thermal_k(c, th),
                  kinetics=thermal.kinetics_k(params.kinetics), force=force,
                  linear_thermal=thermal.is_linear(th), relax=bool(np.any(fm.K_relax > 0)))
+
+
+@njit
+def _equilibrium_status(xi, theta0, fm, fo):
+    return fg.static_equilibrium_status_1(tendon_force_of_excursion_1, (xi, fo), theta0, fm)
 
 
 def with_parameter_sets(model: Model, presets_params: list[ModelParams]) -> Model:

@@ -17,6 +17,7 @@ Phases of a cycle (``phase`` array):
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -26,6 +27,7 @@ import numpy as np
 
 from .. import system as S
 from ..params import KELVIN_OFFSET, ParameterError, Preset, load_preset, override
+from ..params.base import check_fields
 from ..physics._jit import njit
 
 CLOSING, HOLDING, OPENING, DONE = 0, 1, 2, 3
@@ -49,12 +51,7 @@ class RewardWeights:
                                # the agent is paid (1 - gamma) phi per step for lingering in high-phi states
 
     def __post_init__(self) -> None:
-        for f in dataclasses.fields(self):
-            v = getattr(self, f.name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v)):
-                raise ParameterError(f"reward.{f.name}: must be a finite number, got {v!r}")
-        if not 0.0 < self.shaping_gamma <= 1.0:
-            raise ParameterError(f"reward.shaping_gamma: must be in (0, 1], got {self.shaping_gamma!r}")
+        check_fields(self)  # types and ranges: params/limits.py REWARD
 
 
 @dataclass(frozen=True)
@@ -69,6 +66,22 @@ class Randomization:
     resistance_scale: tuple[float, float] = (0.9, 1.1)
     T_amb_offset_K: tuple[float, float] = (-5.0, 10.0)
     transformation_offset_K: tuple[float, float] = (-3.0, 3.0)
+
+    def __post_init__(self) -> None:
+        check_fields(self)  # types and ranges: params/limits.py RANDOMIZATION
+        for name in RANDOMIZED:
+            lo, hi = getattr(self, name)
+            if lo > hi:
+                raise ParameterError(f"randomization.{name}: needs low <= high, got {(lo, hi)!r}")
+
+    def corners(self):
+        """Every corner of the box of ranges, as {name: value} (the sampled values are affine in
+        them, and the preset's conditions are linear, so a box whose corners are valid is valid)."""
+        for combo in itertools.product(*(getattr(self, name) for name in RANDOMIZED)):
+            yield dict(zip(RANDOMIZED, combo))
+
+
+RANDOMIZED = ("convection_scale", "resistance_scale", "T_amb_offset_K", "transformation_offset_K")
 
 
 @dataclass(frozen=True)
@@ -92,12 +105,12 @@ class TaskConfig:
     randomization: Randomization = field(default_factory=Randomization)
 
     def __post_init__(self) -> None:
-        for name in ("dt_s", "I_max_A", "t_hold_s", "max_episode_s", "stroke_reference_s"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-                raise ParameterError(f"{name}: must be finite and > 0, got {v!r}")
-        if not (isinstance(self.n_cycles, int) and self.n_cycles >= 1):
-            raise ParameterError(f"n_cycles: must be an integer >= 1, got {self.n_cycles!r}")
+        check_fields(self)  # types and ranges: params/limits.py TASK
+        if not isinstance(self.reward, RewardWeights):
+            raise ParameterError(f"reward: expected a mapping of weights (RewardWeights), got {self.reward!r}")
+        if not isinstance(self.randomization, Randomization):
+            raise ParameterError(f"randomization: expected True, False or a mapping of ranges, got "
+                                 f"{self.randomization!r}")
         if not (0 < self.open_fraction < self.hold_fraction <= self.closed_fraction < 1):
             raise ParameterError("thresholds: need 0 < open_fraction < hold_fraction <= closed_fraction < 1")
         S.get_scene(self.scene)
@@ -160,9 +173,17 @@ def compile_task(config: TaskConfig, preset: Preset | None = None, limits_from: 
     nominal constraint, so the cost means the same in every episode).
     """
     pre = preset or load_preset(config.preset)
-    model = S.build_model(pre.params, config.scene)
-    ex0 = float(S.fg.tendon_excursion(S.equilibrium_theta(0.0, model), model.finger))
-    ex1 = float(S.fg.tendon_excursion(S.theta_after_holding(1.0, config.stroke_reference_s, model), model.finger))
+    if limits_from is None:
+        check_randomization(pre, config.randomization)
+    try:
+        model = S.build_model(pre.params, config.scene)
+        ex0 = float(S.fg.tendon_excursion(S.equilibrium_theta(0.0, model), model.finger))
+        ex1 = float(S.fg.tendon_excursion(S.theta_after_holding(1.0, config.stroke_reference_s, model),
+                                          model.finger))
+    except (ParameterError, FloatingPointError) as exc:
+        mine = sorted(k for k, src in pre.sources.items() if src.ref == "user override")
+        raise ParameterError(f"preset {pre.name!r}" + (f" (overrides: {', '.join(mine)})" if mine else "")
+                             + f": {exc}") from None
     if not ex1 > ex0 + 1e-3:
         raise ParameterError(f"preset {pre.name!r}: the austenitic wire does not close the finger "
                              f"(excursion {ex0 * 1e3:.2f} -> {ex1 * 1e3:.2f} mm)")
@@ -187,6 +208,22 @@ def sample_preset(base: Preset, rnd: Randomization, rng: np.random.Generator) ->
     u = lambda lo_hi: float(rng.uniform(*lo_hi))  # noqa: E731
     s = {"convection_scale": u(rnd.convection_scale), "resistance_scale": u(rnd.resistance_scale),
          "T_amb_offset_K": u(rnd.T_amb_offset_K), "transformation_offset_K": u(rnd.transformation_offset_K)}
+    return randomized_preset(base, s), s
+
+
+def check_randomization(base: Preset, rnd: Randomization) -> None:
+    """Raise :class:`ParameterError` unless every corner of the ranges gives a valid preset
+    (then every draw does: see :meth:`Randomization.corners`)."""
+    for corner in rnd.corners():
+        try:
+            randomized_preset(base, corner)
+        except ParameterError as exc:
+            at = ", ".join(f"{k}={v:g}" for k, v in corner.items())
+            raise ParameterError(f"randomization: at the corner {at} of preset {base.name!r}: {exc}") from None
+
+
+def randomized_preset(base: Preset, s: dict[str, float]) -> Preset:
+    """The preset with the randomized values ``s`` (see :class:`Randomization`) applied."""
     th, kin = base.params.thermal, base.params.kinetics
     d = s["transformation_offset_K"]
     pre = override(base, {
@@ -198,7 +235,7 @@ def sample_preset(base: Preset, rnd: Randomization, rng: np.random.Generator) ->
                     "T_amb_K": th.T_amb_K + s["T_amb_offset_K"]},
         "kinetics": {"As_K": kin.As_K + d, "Af_K": kin.Af_K + d, "Ms_K": kin.Ms_K + d, "Mf_K": kin.Mf_K + d},
     }, name=f"{base.name}+randomized")
-    return pre, s
+    return pre
 
 
 # ------------------------------------------------------------------ bookkeeping

@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .base import ParameterError, check_nonnegative, check_positive, check_triple, param
+from .base import ParameterError, check_fields, check_nonnegative, check_positive, check_triple, param
 
 
 @dataclass(frozen=True)
@@ -42,6 +42,7 @@ class FingerParams:
         "(rate-independent-looking hysteresis, slow creep below it); 0 = linear dashpot", default=0.0)
 
     def __post_init__(self) -> None:
+        check_fields(self)
         check_triple(self, "t_m", "Lf_m")
         check_positive(self, "L0_m", "L1_m", "L2_m", "L3_m", "t_m", "Lf_m", "H_m", "w_m", "Hr_m",
                        "E_Pa", "rho_kg_m3", "relax_time_s")

@@ -266,10 +266,21 @@ def override(preset: Preset, overrides: Mapping[str, Any], name: str | None = No
     Overridden values get the status ``assumed`` with the note "user override" unless the
     mapping ``sources`` gives them a Source.
     """
+    if not isinstance(overrides, Mapping):
+        raise ParameterError(f"overrides: expected a mapping {{subsystem: {{field: value}}}}, got {overrides!r}")
     overrides = dict(overrides)
     sources = dict(preset.sources)
-    for key, value in (overrides.pop("sources", None) or {}).items():
-        sources[key] = value if isinstance(value, Source) else Source(**value)
+    given = overrides.pop("sources", None)
+    if given is not None and not isinstance(given, Mapping):
+        raise ParameterError(f"sources: expected a mapping {{'subsystem.field': {{ref, status, note}}}}, got {given!r}")
+    for key, value in (given or {}).items():
+        if isinstance(value, Source):
+            sources[key] = value
+            continue
+        if not isinstance(value, Mapping) or not set(value) <= {"ref", "status", "note"} or "ref" not in value \
+                or "status" not in value:
+            raise ParameterError(f"sources.{key}: expected a mapping with ref, status (and note), got {value!r}")
+        sources[key] = Source(**value)
     params = replace_checked(preset.params, overrides)
     for sub, fields_ in overrides.items():
         for f in fields_:

@@ -9,7 +9,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from .base import ParameterError, check_choice, check_nonnegative, check_positive, param
+from .base import ParameterError, check_fields, check_choice, check_nonnegative, check_positive, param
 
 KELVIN_OFFSET = 273.15
 
@@ -24,6 +24,7 @@ class CoilParams:
     alpha_i_rad: float = param("initial (trained) pitch angle alpha_i")
 
     def __post_init__(self) -> None:
+        check_fields(self)
         check_positive(self, "d_m", "D_m", "n_loops")
         check_nonnegative(self, "alpha_i_rad")
         if self.alpha_i_rad >= math.pi / 2:
@@ -69,6 +70,7 @@ class ThermalParams:
     latent_heat_J_kg: float = param("latent heat of transformation (Dynalloy 24.2 J/g; 0 = off)", default=0.0)
 
     def __post_init__(self) -> None:
+        check_fields(self)
         check_positive(self, "T_amb_K", "rho_kg_m3", "c_J_kgK", "h_W_m2K", "convection_scale",
                        "R_ohm", "resistivity_M_ohm_m", "resistivity_A_ohm_m")
         check_nonnegative(self, "emissivity", "latent_heat_J_kg")
@@ -92,6 +94,7 @@ class KineticsParams:
     Mf_K: float = param("martensite finish temperature (on cooling)")
 
     def __post_init__(self) -> None:
+        check_fields(self)
         check_positive(self, "As_K", "Af_K", "Ms_K", "Mf_K")
         if self.As_K >= self.Af_K:
             raise ParameterError(f"KineticsParams: As_K ({self.As_K}) must be below Af_K ({self.Af_K})")
@@ -126,6 +129,7 @@ class ForceParams:
     tau_Mf_cr_Pa: float = param("martensite detwinning finish stress (Table 3.1)", default=114e6)
 
     def __post_init__(self) -> None:
+        check_fields(self)
         check_choice(self, "model", ("thesis", "two_state"))
         check_positive(self, "delta0_m", "k_N_m", "delta_max_m", "G_M_Pa", "tau_Ms_cr_Pa", "tau_Mf_cr_Pa")
         check_nonnegative(self, "gamma_L", "nu")

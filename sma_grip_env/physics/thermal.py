@@ -186,6 +186,22 @@ def _enthalpy_trapezoid_1(kin, e, T, xi, h, mc, mL, Ta, P, G):
 
 
 @njit_inline
+def _enthalpy_once_1(th, kin, e, T, xi, i, h):
+    """One trapezoidal enthalpy step of length h (see :func:`enthalpy_step_1`); also returns
+    the largest conductance G it used (the predictor's, at T, or the corrector's)."""
+    mc, mL, Ta = th.mc[e], th.mL[e], th.T_amb[e]
+    P = i * i * resistance_1(th, e, xi)
+    G = conductance_1(th, e, T)
+    G0 = G
+    if th.res_mode == 1 or th.conv_mode == 1 or th.emissivity[e] > 0.0:
+        Tp, xp = _enthalpy_trapezoid_1(kin, e, T, xi, h, mc, mL, Ta, P, G)
+        P = i * i * resistance_1(th, e, 0.5 * (xi + xp))
+        G = conductance_1(th, e, 0.5 * (T + Tp))
+    T1, xi1 = _enthalpy_trapezoid_1(kin, e, T, xi, h, mc, mL, Ta, P, G)
+    return T1, xi1, h * P, 0.5 * h * G * ((T - Ta) + (T1 - Ta)), mL * (xi1 - xi), max(G0, G)
+
+
+@njit_inline
 def enthalpy_step_1(th, kin, e, T, xi, i, h):
     """Trapezoidal step of the enthalpy balance with hysteretic kinetics.
 
@@ -195,16 +211,37 @@ def enthalpy_step_1(th, kin, e, T, xi, i, h):
     with R and G at its start) whenever R or G vary, so the step is second order in R(xi)
     and h(T) too. Returns (T, xi, joule_J, convected_J, latent_J); the discrete balance
     joule = stored + convected + latent closes to round-off.
+
+    Positivity (docs/model.md §5.2): the trapezoid multiplies T - T_amb by
+    (m c - h G/2) / (m c + h G/2), which is negative once h G > 2 m c; then T overshoots its
+    steady state and can land below ambient (at a huge current the predictor's temperature,
+    and with radiation G ~ T^3, make G huge). Such a step is split into halves, recursively,
+    until every piece has h G <= 2 m c (G of its predictor and of its corrector): each accepted piece keeps T >= T_amb while heating
+    from T >= T_amb. Nominal runs never split (h G / m c ~ 1e-4).
     """
-    mc, mL, Ta = th.mc[e], th.mL[e], th.T_amb[e]
-    P = i * i * resistance_1(th, e, xi)
-    G = conductance_1(th, e, T)
-    if th.res_mode == 1 or th.conv_mode == 1 or th.emissivity[e] > 0.0:
-        Tp, xp = _enthalpy_trapezoid_1(kin, e, T, xi, h, mc, mL, Ta, P, G)
-        P = i * i * resistance_1(th, e, 0.5 * (xi + xp))
-        G = conductance_1(th, e, 0.5 * (T + Tp))
-    T1, xi1 = _enthalpy_trapezoid_1(kin, e, T, xi, h, mc, mL, Ta, P, G)
-    return T1, xi1, h * P, 0.5 * h * G * ((T - Ta) + (T1 - Ta)), mL * (xi1 - xi)
+    T1, xi1, J, C, L, G = _enthalpy_once_1(th, kin, e, T, xi, i, h)
+    if 0.5 * h * G <= th.mc[e]:
+        return T1, xi1, J, C, L
+    # split: pieces of h / 2^k, grown back after each accepted piece
+    Jt = 0.0
+    Ct = 0.0
+    Lt = 0.0
+    left = h
+    hp = 0.5 * h
+    while left > 1e-12 * h:
+        hp = min(hp, left)
+        T1, xi1, J, C, L, G = _enthalpy_once_1(th, kin, e, T, xi, i, hp)
+        if 0.5 * hp * G > th.mc[e] and hp > 1e-9 * h:
+            hp *= 0.5
+            continue
+        Jt += J
+        Ct += C
+        Lt += L
+        T = T1
+        xi = xi1
+        left -= hp
+        hp *= 2.0
+    return T, xi, Jt, Ct, Lt
 
 
 # ------------------------------------------------------------------ array forms (analysis, tests)
