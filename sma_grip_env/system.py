@@ -358,6 +358,13 @@ def finger_dfdt(t, y, xi_a, xi_b, t_a, h, fm, fo, coriolis, relax):
 
 
 # ------------------------------------------------------------------ the step kernel
+XI_SPLIT = 0.1
+"""Largest change of the austenite fraction over one finger step: a sub-step whose xi changes
+more (a wire heated by several amperes through its transformation band within milliseconds)
+is integrated as ceil(|dxi| / XI_SPLIT) finger steps. ROS2 at 5 ms diverged on a 0.47 jump
+with the finger moving fast; nominal runs change xi by < 0.035 per 5 ms and never split."""
+
+
 @njit
 def step_env_1(Te, xe, y, i, dt, n_sub, p, th, kin, fm, fo, dynamic, method, coriolis, relax, linear):
     """One env over one control step at current i: returns (T, xi, y, joule) with the finger
@@ -373,8 +380,17 @@ def step_env_1(Te, xe, y, i, dt, n_sub, p, th, kin, fm, fo, dynamic, method, cor
             T1, x1, dJ, _, _ = thermal.enthalpy_step_1(th, kin, p, Te, xe, i, h)
             J += dJ
         if dynamic:
-            y = step_by_method(method, finger_rhs, finger_jac, finger_dfdt, k * h, y, h,
-                               (xe, x1, k * h, h, fm, fo, coriolis, relax))
+            m = 1 if abs(x1 - xe) <= XI_SPLIT else int(math.ceil(abs(x1 - xe) / XI_SPLIT))
+            if m == 1:
+                y = step_by_method(method, finger_rhs, finger_jac, finger_dfdt, k * h, y, h,
+                                   (xe, x1, k * h, h, fm, fo, coriolis, relax))
+            else:  # the wire transformed fast: m finger steps, xi linear across them (docs/model.md §5.1)
+                hs = h / m
+                for j in range(m):
+                    ta = k * h + j * hs
+                    y = step_by_method(method, finger_rhs, finger_jac, finger_dfdt, ta, y, hs,
+                                       (xe + (x1 - xe) * j / m, xe + (x1 - xe) * (j + 1) / m, ta, hs, fm, fo,
+                                        coriolis, relax))
         Te = T1
         xe = x1
     if not dynamic:

@@ -181,11 +181,9 @@ def compile_task(config: TaskConfig, preset: Preset | None = None, limits_from: 
         ex1 = float(S.fg.tendon_excursion(S.theta_after_holding(1.0, config.stroke_reference_s, model),
                                           model.finger))
     except (ParameterError, FloatingPointError) as exc:
-        mine = sorted(k for k, src in pre.sources.items() if src.ref == "user override")
-        raise ParameterError(f"preset {pre.name!r}" + (f" (overrides: {', '.join(mine)})" if mine else "")
-                             + f": {exc}") from None
+        raise ParameterError(f"{_preset_label(pre)}: {exc}") from None
     if not ex1 > ex0 + 1e-3:
-        raise ParameterError(f"preset {pre.name!r}: the austenitic wire does not close the finger "
+        raise ParameterError(f"{_preset_label(pre)}: the austenitic wire does not close the finger "
                              f"(excursion {ex0 * 1e3:.2f} -> {ex1 * 1e3:.2f} mm)")
     stroke = ex1 - ex0
     kin = pre.params.kinetics
@@ -201,6 +199,12 @@ def compile_task(config: TaskConfig, preset: Preset | None = None, limits_from: 
                 closed_m=ex0 + config.closed_fraction * stroke, hold_m=ex0 + config.hold_fraction * stroke,
                 open_m=ex0 + config.open_fraction * stroke, T_max_K=T_max, T_damage_K=T_dmg,
                 warm_from_K=warm[0], warm_to_K=warm[1])
+
+
+def _preset_label(pre: Preset) -> str:
+    """``preset 'name' (overrides: thermal.R_ohm, ...)``: names the keys a user changed."""
+    mine = sorted(k for k, src in pre.sources.items() if src.ref == "user override")
+    return f"preset {pre.name!r}" + (f" (overrides: {', '.join(mine)})" if mine else "")
 
 
 def sample_preset(base: Preset, rnd: Randomization, rng: np.random.Generator) -> tuple[Preset, dict[str, float]]:

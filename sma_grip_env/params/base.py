@@ -270,4 +270,6 @@ def replace_checked(obj: Any, overrides: dict[str, Any], prefix: str = "") -> An
     try:
         return dataclasses.replace(obj, **kwargs)
     except ParameterError as exc:
-        raise ParameterError(f"{prefix}{exc}") from None
+        msg = str(exc)
+        own = f"{type(obj).__name__}."
+        raise ParameterError(f"{prefix}{msg[len(own):] if prefix and msg.startswith(own) else msg}") from None
