@@ -6,14 +6,15 @@ Importing the package registers the environments:
 * ``SMAGripThesis-v0`` — the ``thesis`` preset (chapter 4 simulation).
 
 Both have a native vectorized form (``gymnasium.make_vec(..., vectorization_mode="vector_entry_point")``).
+
+The time limit is the env's own: it truncates after ``max_episode_s`` of simulated time,
+whatever ``dt_s`` (no ``max_episode_steps`` is registered, so ``gymnasium.make`` adds no
+``TimeLimit`` of a step count fixed at registration; pass ``max_episode_steps=`` to add one).
 """
 
 from gymnasium.envs.registration import register, registry
 
 __version__ = "0.1.0"
-
-_DEFAULT_DT_S = 0.02
-_DEFAULT_MAX_EPISODE_S = 120.0
 
 for _id, _preset in (("SMAGrip-v0", "default"), ("SMAGripThesis-v0", "thesis")):
     if _id not in registry:
@@ -21,6 +22,5 @@ for _id, _preset in (("SMAGrip-v0", "default"), ("SMAGripThesis-v0", "thesis")):
             id=_id,
             entry_point="sma_grip_env.envs.grip_env:SMAGripEnv",
             vector_entry_point="sma_grip_env.envs.vector_env:SMAGripVectorEnv",
-            max_episode_steps=int(round(_DEFAULT_MAX_EPISODE_S / _DEFAULT_DT_S)),
             kwargs={"preset": _preset},
         )

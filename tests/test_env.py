@@ -107,11 +107,25 @@ def test_spaces_and_step_types(env_id):
 
 
 @pytest.mark.parametrize("env_id", ENV_IDS)
-def test_registered_time_limit_matches_defaults(env_id):
+def test_one_time_limit_the_envs_own(env_id):
+    """Issue 14 case 7: no step count is registered (it ignored dt_s), so gym.make adds no
+    TimeLimit; the env truncates after max_episode_s for any dt_s."""
     env = gym.make(env_id)
-    cfg = env.unwrapped.config
-    assert env.spec.max_episode_steps is not None
-    assert env.spec.max_episode_steps == int(round(cfg.max_episode_s / cfg.dt_s)) == 6000
+    assert env.spec.max_episode_steps is None
+    w = env
+    while w is not env.unwrapped:
+        assert not isinstance(w, gym.wrappers.TimeLimit)
+        w = w.env
+
+
+@pytest.mark.parametrize("dt_s, max_episode_s, steps", [(0.01, 0.2, 20), (0.03, 0.2, 7), (0.02, 0.2, 10)])
+def test_time_limit_follows_dt_and_max_episode_s(dt_s, max_episode_s, steps):
+    env = gym.make("sma_grip_env:SMAGrip-v0", dt_s=dt_s, max_episode_s=max_episode_s, n_cycles=1)
+    env.reset(seed=0)
+    for k in range(1, steps + 1):
+        _, _, te, tr, _ = env.step(np.array([-1.0], dtype=np.float32))
+        assert not te
+        assert tr == (k == steps), (k, steps)   # the first step with k dt >= max_episode_s
 
 
 def test_time_limit_wrapper_truncates():

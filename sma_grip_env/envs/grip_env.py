@@ -79,8 +79,8 @@ class SMAGripEnv(gym.Env):
     ## Episode End
 
     Terminated when ``n_cycles`` cycles are complete or the wire exceeds the damage
-    temperature ``T_damage_C``; truncated after ``max_episode_s`` (the registered
-    ``max_episode_steps`` matches the defaults). Each completed cycle puts its metrics in
+    temperature ``T_damage_C``; truncated after ``max_episode_s`` of simulated time for any
+    ``dt_s`` (the one time limit: no ``max_episode_steps`` is registered). Each completed cycle puts its metrics in
     ``info["cycle"]`` (close_latency_s, open_latency_s, cycle_time_s, peak_temperature_C,
     time_above_T_max_s, energy_J, grip_force_N, held_fraction); the final step's info has
     ``info["episode_metrics"]`` totals (not ``"episode"``, which Monitor wrappers own).
@@ -180,10 +180,10 @@ class SMAGripEnv(gym.Env):
         buf = self._buf
         if self.state is None or buf is None:
             raise RuntimeError("call reset() before step()")
-        try:
-            buf.action[0] = action.item() if type(action) is np.ndarray else np.asarray(action, dtype=float).item()
-        except (ValueError, TypeError):
-            raise ValueError(f"expected 1 action value, got shape {np.shape(action)}") from None
+        if type(action) is np.ndarray and action.dtype.kind == "f" and action.size == 1:
+            buf.action[0] = action.item()
+        else:
+            buf.action[0] = K.real_actions(action, 1)[0]
         status = K.env_step(self._packed[1], self._packed[2], buf.X, buf.XI, buf.obs)
         if status:
             if status == K.BAD_ACTION:

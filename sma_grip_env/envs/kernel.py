@@ -261,3 +261,15 @@ def put_envs(buf: Buffers, idx, state: S.State) -> None:
 
 def non_finite_error() -> FloatingPointError:
     return FloatingPointError("simulation produced a non-finite state (T_K, xi, q, qd or theta_v)")
+
+
+def real_actions(action, n: int) -> np.ndarray:
+    """``action`` as ``n`` floats; ValueError for anything but real numbers (strings, complex
+    numbers, bools, None and other objects are not actions: numpy would parse ``"-1"`` and
+    drop an imaginary part silently)."""
+    a = np.asarray(action)
+    if a.dtype.kind not in "fiu":
+        raise ValueError(f"action must be real numbers, got {action!r} (dtype {a.dtype})")
+    if a.size != n:
+        raise ValueError(f"expected {n} action value(s), got shape {np.shape(action)}")
+    return a.astype(float).reshape(n)

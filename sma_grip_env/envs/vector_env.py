@@ -143,10 +143,7 @@ class SMAGripVectorEnv(VectorEnv):
         if self.state is None:
             raise RuntimeError("call reset() before step()")
         buf = self._buf
-        a = np.asarray(actions, dtype=float).reshape(-1)
-        if a.size != self.num_envs:
-            raise ValueError(f"expected {self.num_envs} action value(s), got shape {np.shape(actions)}")
-        buf.action[:] = a
+        buf.action[:] = K.real_actions(actions, self.num_envs)
         status = (K.env_step_parallel if self.parallel else K.env_step)(self._P, self._Pe, buf.X, buf.XI, buf.obs)
         if status:
             if status == K.BAD_ACTION:
