@@ -30,6 +30,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
+from .outputs import OutputError, Outputs
+
 PROG = "sma-grip"
 EXIT_USAGE = 2
 
@@ -77,6 +79,17 @@ def positive_float(text: str) -> float:
 def nonnegative_float(text: str) -> float:
     """argparse type: a finite float >= 0."""
     v = finite_float(text)
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {text!r}")
+    return v
+
+
+def nonnegative_int(text: str) -> int:
+    """argparse type: an integer >= 0 (e.g. a seed)."""
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
     if v < 0:
         raise argparse.ArgumentTypeError(f"must be >= 0, got {text!r}")
     return v
@@ -141,13 +154,6 @@ def _load_preset(name_or_path: str):
     return load_preset(name_or_path)
 
 
-def _ensure_parent(path: Path) -> None:
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise CLIError(f"cannot create directory {str(path.parent)!r}: {exc.strerror}") from None
-
-
 # --------------------------------------------------------------------------- simulate
 
 def _simulate_args(p: argparse.ArgumentParser) -> None:
@@ -194,30 +200,22 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     else:
         profile = _read_profile(args.profile)
     preset = _load_preset(args.preset)  # fail on a bad preset before a long run
-    for flag, path in (("--out", args.out), ("--plot", args.plot)):
-        if path is not None and path.is_dir():
-            raise CLIError(f"{flag} {str(path)!r} is a directory, not a file name")
+    Outputs.check_file(args.out, "--out")
+    Outputs.check_file(args.plot, "--plot")
     if args.plot is not None:
         _plot_format(args.plot)
 
     result = simulate(preset, profile, duration_s=args.duration, dt_s=args.dt, scene=args.scene,
                       reference=args.reference)
-    _ensure_parent(args.out)
-    try:
-        result.write_csv(args.out)
-    except OSError as exc:
-        raise CLIError(f"cannot write {str(args.out)!r}: {exc.strerror}") from None
     cols = result.columns
     summary = (f"wrote {len(cols['time_s'])} rows to {args.out} (preset {preset.name}, scene {args.scene}): "
                f"final tendon force {cols['tendon_force_N'][-1]:.4g} N, "
                f"peak temperature {max(cols['temperature_C']):.4g} °C")
-    if args.plot is not None:
-        _ensure_parent(args.plot)
-        try:
-            _plot_run(cols, preset, args.plot)
-        except OSError as exc:
-            raise CLIError(f"cannot write {str(args.plot)!r}: {exc.strerror}") from None
-        summary += f"; plot {args.plot}"
+    with Outputs() as out:  # both files or neither
+        result.write_csv(out.path(args.out))
+        if args.plot is not None:
+            _plot_run(cols, preset, out.path(args.plot), fmt=_plot_format(args.plot))
+            summary += f"; plot {args.plot}"
     print(summary)
     return 0
 
@@ -234,7 +232,7 @@ def _plot_format(path: Path) -> str:
     return fmt
 
 
-def _plot_run(cols: dict, preset: Any, path: Path) -> None:
+def _plot_run(cols: dict, preset: Any, path: Path, fmt: str | None = None) -> None:
     """Stacked panels against time: current, temperature (+ As/Af/Ms/Mf), xi, force, angles."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
@@ -275,7 +273,7 @@ def _plot_run(cols: dict, preset: Any, path: Path) -> None:
     for ax in axes:
         ax.grid(True, alpha=0.3)
     fig.suptitle(f"sma-grip simulate — preset {preset.name}")
-    fig.savefig(path, dpi=100, format=_plot_format(path))
+    fig.savefig(path, dpi=100, format=fmt or _plot_format(path))
 
 
 # --------------------------------------------------------------------------- design
@@ -420,7 +418,7 @@ def _evaluate_args(p: argparse.ArgumentParser) -> None:
                    help="stable-baselines3 model .zip or run folder (with VecNormalize stats) for --controller ppo")
     p.add_argument("--episodes", type=positive_int, default=20, metavar="N",
                    help="episodes per controller (default: %(default)s)")
-    p.add_argument("--seed", type=int, default=0, metavar="S",
+    p.add_argument("--seed", type=nonnegative_int, default=0, metavar="S",
                    help="episode j is the env reset with seed S + j, the same for every controller (default: %(default)s)")
     p.add_argument("--randomize", action="store_true", help="domain randomization of the env (per episode)")
     p.add_argument("--preset", default="default", metavar="NAME|FILE.yaml",
@@ -458,11 +456,8 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     from . import evaluation as ev
 
     env_kwargs = ev.env_kwargs_for(args.preset, args.randomize, args.n_cycles, scene=args.scene)
-    for flag, path in (("--json", args.json),):
-        if path is not None and path.is_dir():
-            raise CLIError(f"{flag} {str(path)!r} is a directory, not a file name")
-    if args.plots is not None and args.plots.exists() and not args.plots.is_dir():
-        raise CLIError(f"--plots {str(args.plots)!r} is a file, not a directory")
+    Outputs.check_file(args.json, "--json")   # before any work
+    Outputs.check_dir(args.plots, "--plots")
     if args.tune:
         return _evaluate_tune(args, env_kwargs)
     if not args.controller:
@@ -504,23 +499,20 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     if "optimal" in summaries and "cycle_time_bound_s_mean" in summaries["optimal"]:
         print(f"optimal: cycle-time lower bound {summaries['optimal']['cycle_time_bound_s_mean']:.3f} s "
               "(mean over the planned cycles)")
-    if args.json is not None:
-        _ensure_parent(args.json)
-        try:
-            ev.write_json(summaries, args.json)
-        except OSError as exc:
-            raise CLIError(f"cannot write {str(args.json)!r}: {exc.strerror}") from None
-        print(f"wrote {args.json}")
-    if args.plots is not None:
-        try:
-            args.plots.mkdir(parents=True, exist_ok=True)
-            written = ev.plot_traces(runs, args.plots)
+    done = []
+    with Outputs() as out:  # every file or none
+        if args.json is not None:
+            ev.write_json(summaries, out.path(args.json))
+            done.append(f"wrote {args.json}")
+        if args.plots is not None:
+            stage = out.staging_dir(args.plots)
+            written = ev.plot_traces(runs, stage)
             for run in runs:
-                ev.write_trace_csv(run.trace, args.plots / f"trace_{run.name}.csv")
-        except OSError as exc:
-            raise CLIError(f"cannot write into {str(args.plots)!r}: {exc.strerror}") from None
-        print(f"wrote {len(written)} plots and {len(runs)} trace CSVs to {args.plots}/ "
-              f"({', '.join(p.name for p in written)})")
+                ev.write_trace_csv(run.trace, stage / f"trace_{run.name}.csv")
+            done.append(f"wrote {len(written)} plots and {len(runs)} trace CSVs to {args.plots}/ "
+                        f"({', '.join(p.name for p in written)})")
+    for line in done:
+        print(line)
     return 0
 
 
@@ -540,8 +532,9 @@ def _evaluate_tune(args: argparse.Namespace, env_kwargs: dict) -> int:
         print(f"{kind}: {best['settings']}  (cycle {best['cycle_time_s_mean']:.3f} s, peak "
               f"{best['peak_temperature_C_max']:.1f} °C, {res['evaluated']} settings tried)")
     if args.json is not None:
-        _ensure_parent(args.json)
-        ev.write_json({k: {"best": r["best"], "evaluated": r["evaluated"]} for k, r in results.items()}, args.json)
+        with Outputs() as out:
+            ev.write_json({k: {"best": r["best"], "evaluated": r["evaluated"]} for k, r in results.items()},
+                          out.path(args.json))
         print(f"wrote {args.json}")
     return 0
 
@@ -563,7 +556,10 @@ def cmd_bench(args: argparse.Namespace) -> int:
     import importlib
 
     module = importlib.import_module(f"sma_grip_env.bench.{args.which}")
-    return int(module.main(args.rest) or 0)
+    try:
+        return int(module.main(args.rest) or 0)
+    except SystemExit as exc:  # the benchmark's own parser: --help, or a one-line usage error
+        return exc.code if isinstance(exc.code, int) else (0 if exc.code is None else EXIT_USAGE)
 
 
 def _version() -> str:
@@ -601,16 +597,37 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (CLIError, ParameterError, ValueError) as exc:
         print(f"{PROG}: error: {_one_line(exc)}", file=sys.stderr)
         return EXIT_USAGE
+    except BrokenPipeError:
+        return _broken_pipe()
+    except OutputError as exc:
+        print(f"{PROG}: error: {_one_line(exc)}", file=sys.stderr)
+        return EXIT_USAGE
+    except OSError as exc:  # a file that cannot be read or written (outputs are rolled back)
+        where = f": {str(exc.filename)!r}" if exc.filename else ""
+        print(f"{PROG}: error: {_one_line(exc.strerror or exc)}{where}", file=sys.stderr)
+        return EXIT_USAGE
+    except (ArithmeticError, RuntimeError) as exc:  # the simulation failed (non-finite state, no convergence)
+        print(f"{PROG}: error: {type(exc).__name__}: {_one_line(exc)}", file=sys.stderr)
+        return EXIT_USAGE
     except KeyboardInterrupt:
         print(f"{PROG}: interrupted", file=sys.stderr)
         return 130
-    except BrokenPipeError:  # e.g. `sma-grip presets | head`: stop quietly
-        try:
-            devnull = os.open(os.devnull, os.O_WRONLY)
-            os.dup2(devnull, sys.stdout.fileno())  # no second error when Python flushes stdout at exit
-        except (OSError, ValueError):  # stdout replaced by an object without a descriptor
-            pass
-        return 141  # 128 + SIGPIPE, as a shell reports a process killed by it
+    except Exception as exc:  # noqa: BLE001 - a bug: still one line (SMA_GRIP_TRACEBACK=1 shows the traceback)
+        if os.environ.get("SMA_GRIP_TRACEBACK"):
+            raise
+        print(f"{PROG}: error: internal error {type(exc).__name__}: {_one_line(exc)} "
+              "(SMA_GRIP_TRACEBACK=1 for the traceback)", file=sys.stderr)
+        return EXIT_USAGE
+
+
+def _broken_pipe() -> int:
+    """e.g. `sma-grip presets | head`: stop quietly."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())  # no second error when Python flushes stdout at exit
+    except (OSError, ValueError):  # stdout replaced by an object without a descriptor
+        pass
+    return 141  # 128 + SIGPIPE, as a shell reports a process killed by it
 
 
 if __name__ == "__main__":  # pragma: no cover

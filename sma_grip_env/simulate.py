@@ -11,10 +11,13 @@ import numpy as np
 
 from . import system as S
 from .params import KELVIN_OFFSET, ParameterError, Preset, load_preset
+from .params.base import coerce
+from .params.limits import CURRENT_LIMIT_A, CURRENT_WHY, TASK
 from .reference import simulate_reference
 
 COLUMNS = ("time_s", "current_A", "temperature_C", "austenite_fraction", "theta1_deg", "theta2_deg",
            "theta3_deg", "tendon_force_N", "tendon_excursion_mm", "tip_x_mm", "tip_y_mm")
+MAX_ROWS = 1e7  # rows of one run (a 1e7-row CSV is ~1 GB)
 
 
 @dataclass(frozen=True)
@@ -36,6 +39,9 @@ class CurrentProfile:
             raise ParameterError("current profile: the first time_s must be 0")
         if any(c < 0 for c in self.currents_A):
             raise ParameterError("current profile: current_A must be >= 0")
+        if any(c > CURRENT_LIMIT_A for c in self.currents_A):
+            raise ParameterError(f"current profile: current_A must be at most {CURRENT_LIMIT_A:g} A ({CURRENT_WHY}), "
+                                 f"got {max(self.currents_A)!r}")
 
     @classmethod
     def pulse(cls, current_A: float, on_time_s: float) -> "CurrentProfile":
@@ -102,8 +108,11 @@ def simulate(preset: str | Preset = "thesis", profile: CurrentProfile | None = N
     """
     if not (math.isfinite(dt_s) and dt_s > 0):
         raise ParameterError(f"dt must be finite and > 0, got {dt_s}")
+    coerce("dt_s", dt_s, TASK["dt_s"])
     if not (math.isfinite(duration_s) and duration_s >= 0):
         raise ParameterError(f"duration must be finite and >= 0, got {duration_s}")
+    if duration_s / dt_s > MAX_ROWS:
+        raise ParameterError(f"duration / dt: at most {MAX_ROWS:.0e} rows, got {duration_s / dt_s:.3g}")
     pre = load_preset(preset)
     profile = profile or CurrentProfile.pulse(0.0, 0.0)
     model = S.build_model(pre.params, scene)

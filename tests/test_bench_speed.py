@@ -38,7 +38,10 @@ def test_paired_ratio_is_the_median_of_per_round_ratios():
     assert rows[0].env_steps_per_s == 50.0 and rows[0].peer_env_steps_per_s == 100.0
 
 
-def test_speed_cli_rejects_bad_counts():
-    for bad in (["--steps", "0"], ["--rounds", "0"]):
-        with pytest.raises(ValueError, match="rounds"):
-            speed.main(bad)
+def test_speed_cli_rejects_bad_counts(capsys):
+    from sma_grip_env.cli import main
+
+    for bad, flag in ((["--steps", "0"], "--steps"), (["--rounds", "0"], "--rounds"), (["--steps", "abc"], "--steps")):
+        assert main(["bench", "speed", *bad]) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and flag in err and err.startswith("sma-grip: error:"), err

@@ -561,7 +561,7 @@ BAD_KWARGS = [
     ({"open_fraction": 0.85}, "thresholds"),
     ({"closed_fraction": 0.7}, "thresholds"),
     ({"hold_fraction": 0.4}, "thresholds"),
-    ({"closed_fraction": 1.0}, "thresholds"),
+    ({"closed_fraction": 1.0}, "closed_fraction"),
     ({"scene": "nope"}, "unknown scene"),
     ({"preset": "nope"}, "unknown preset"),
     ({"T_max_C": 20.0}, "T_max"),

@@ -30,7 +30,6 @@ docs/benchmarks.md). ``--replot`` redraws the two plots from an earlier ``accura
 
 from __future__ import annotations
 
-import argparse
 import csv
 import dataclasses
 import math
@@ -42,6 +41,8 @@ from typing import Callable, Iterable, Sequence
 
 import numpy as np
 
+from ..cli import _Parser
+from ..outputs import Outputs
 from .. import system as S
 from ..envs.task import TaskConfig, compile_task
 from ..integrators import METHODS
@@ -1021,7 +1022,7 @@ def load_summary(path: str | Path) -> list[dict]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m sma_grip_env.bench.accuracy",
+    ap = _Parser(prog="sma-grip bench accuracy",
                                  description="accuracy benchmark: error vs the reference mode and cost, per "
                                              "scene x integrator x control dt")
     ap.add_argument("--quick", action="store_true", help="fewer methods, dts and profiles (~1 min)")
@@ -1039,20 +1040,22 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--replot", action="store_true", help="only redraw the plots from OUT/accuracy_summary.csv")
     args = ap.parse_args(argv)
     presets = [p.strip() for p in args.presets.split(",") if p.strip()]
-    out = Path(args.out)
+    out = Outputs.check_dir(args.out, "--out")   # before the work; every file written at the end, or none
     if args.replot:
         summary = load_summary(out / "accuracy_summary.csv")
-        plot_work_precision(summary, out / "work_precision.png")
-        plot_pareto(summary, out / "pareto_dt20ms.png")
+        with Outputs() as o:
+            plot_work_precision(summary, o.path(out / "work_precision.png"))
+            plot_pareto(summary, o.path(out / "pareto_dt20ms.png"))
         print(f"wrote {out / 'work_precision.png'}, {out / 'pareto_dt20ms.png'}")
         return 0
     t0 = time.perf_counter()
     duels = []
     if args.duel_only or (args.duel_rounds and not args.quick):
         duels = [cost_duel(p, rounds=args.duel_rounds, seed=args.seed) for p in presets]
-        write_csv(duels, out / "cost_duel.csv")
-        (out / "cost_duel.md").write_text("# Cost duel: no_coriolis vs full at dt 20 ms (paired rounds)\n\n"
-                                          + markdown_duels(duels) + "\n")
+        with Outputs() as o:
+            write_csv(duels, o.path(out / "cost_duel.csv"))
+            o.write_text(out / "cost_duel.md", "# Cost duel: no_coriolis vs full at dt 20 ms (paired rounds)\n\n"
+                         + markdown_duels(duels) + "\n")
         print(markdown_duels(duels))
         if args.duel_only:
             return 0
@@ -1062,15 +1065,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not (args.quick or args.no_floor):
         bp = standard_profiles(args.seed)["experiment_1.7A_3s"]
         floors = {f"{p} / {bp.name}": reference_floor(p, bp) for p in presets}
-    write_csv([r.flat() for r in rows], out / "accuracy.csv")
-    write_csv(summary, out / "accuracy_summary.csv")
-    if not args.no_plot:
-        plot_work_precision(summary, out / "work_precision.png")
-        plot_pareto(summary, out / "pareto_dt20ms.png")
     text = report(rows, summary, floors, standard_profiles(args.seed))
     if duels:
         text += "\n## Cost duel: no_coriolis vs full at dt 20 ms (paired rounds)\n\n" + markdown_duels(duels) + "\n"
-    (out / "accuracy.md").write_text(text + "\n")
+    with Outputs() as o:
+        write_csv([r.flat() for r in rows], o.path(out / "accuracy.csv"))
+        write_csv(summary, o.path(out / "accuracy_summary.csv"))
+        if not args.no_plot:
+            plot_work_precision(summary, o.path(out / "work_precision.png"))
+            plot_pareto(summary, o.path(out / "pareto_dt20ms.png"))
+        o.write_text(out / "accuracy.md", text + "\n")
     print(markdown_targets(check_targets(summary)))
     print(f"wrote {out / 'accuracy.csv'}, {out / 'accuracy_summary.csv'}, {out / 'accuracy.md'}"
           + ("" if args.no_plot else f", {out / 'work_precision.png'}, {out / 'pareto_dt20ms.png'}")

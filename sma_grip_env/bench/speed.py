@@ -139,20 +139,22 @@ def markdown(rows: list[SpeedRow]) -> str:
 
 
 def main(argv=None) -> int:
-    import argparse
+    from ..cli import _Parser, positive_int
+    from ..outputs import Outputs
 
-    p = argparse.ArgumentParser(prog="sma-grip bench speed", description=__doc__.splitlines()[0])
-    p.add_argument("--steps", type=int, default=20000, help="timed single-env steps per env and pass")
-    p.add_argument("--vector-steps", type=int, default=100, help="timed batched steps per vector env and pass")
-    p.add_argument("--rounds", type=int, default=9, help="paired rounds (peer pass, then each env's pass)")
+    p = _Parser(prog="sma-grip bench speed", description=__doc__.splitlines()[0])
+    p.add_argument("--steps", type=positive_int, default=20000, help="timed single-env steps per env and pass")
+    p.add_argument("--vector-steps", type=positive_int, default=100,
+                   help="timed batched steps per vector env and pass")
+    p.add_argument("--rounds", type=positive_int, default=9, help="paired rounds (peer pass, then each env's pass)")
     p.add_argument("--markdown", default=None, help="also write the table to this file")
     a = p.parse_args(argv)
-    if a.steps < 1 or a.vector_steps < 1 or a.rounds < 1:
-        raise ValueError("--steps, --vector-steps and --rounds must be >= 1")
+    Outputs.check_file(a.markdown, "--markdown")  # before the timing runs
     table = markdown(run(steps=a.steps, vector_steps=a.vector_steps, rounds=a.rounds))
     print(table)
     if a.markdown:
-        Path(a.markdown).write_text(table + "\n")
+        with Outputs() as o:
+            o.write_text(a.markdown, table + "\n")
     return 0
 
 

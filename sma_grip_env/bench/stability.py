@@ -28,7 +28,6 @@ Run ``python -m sma_grip_env.bench.stability [--quick] [--out runs/bench]``: wri
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import math
 import sys
@@ -44,6 +43,8 @@ from ..params import Preset, load_preset, override
 from ..physics import thermal
 from ..integrators import step_by_method
 from ..physics._jit import njit
+from ..cli import _Parser
+from ..outputs import Outputs
 from .accuracy import run_kernel, write_csv
 
 T_FLOOR_TOL_K = 1e-9
@@ -563,13 +564,13 @@ def markdown_limits(rows: Sequence[LimitRow]) -> str:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m sma_grip_env.bench.stability",
+    ap = _Parser(prog="sma-grip bench stability",
                                  description="numerical stress tests and explicit-scheme stability limits")
     ap.add_argument("--quick", action="store_true", help="10x smaller batches, nominal fingers' limits only")
     ap.add_argument("--out", default="runs/bench", help="output directory")
     ap.add_argument("--no-limits", action="store_true", help="skip the explicit-scheme limit search")
     args = ap.parse_args(argv)
-    out = Path(args.out)
+    out = Outputs.check_dir(args.out, "--out")   # before the work; the files are written at the end, or none
     t0 = time.perf_counter()
     results = []
     for sc in scenarios(args.quick):
@@ -578,14 +579,16 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"[stress] {sc.name}: {r.env_steps:,} env-steps in {r.wall_s:.1f} s, {'ok' if r.ok else 'FAILED'}"
               f" (min T-Tamb {r.T_min_minus_amb_K:.3g} K, energy rel {r.energy_rel:.2e}, overshoot "
               f"{r.overshoot_deg:.3g} deg)")
-    write_csv([r.flat() for r in results], out / "stability.csv")
     text = ["# Stability benchmark", "", "## Stress runs", "", markdown_stress(results), ""]
     lim: list[LimitRow] = []
     if not args.no_limits:
         lim = limits(stiff=(1.0,) if args.quick else (1.0, 100.0))
-        write_csv([r.flat() for r in lim], out / "stability_limits.csv")
         text += ["## Explicit-scheme stability limits", "", markdown_limits(lim), ""]
-    (out / "stability.md").write_text("\n".join(text) + "\n")
+    with Outputs() as o:
+        write_csv([r.flat() for r in results], o.path(out / "stability.csv"))
+        if lim:
+            write_csv([r.flat() for r in lim], o.path(out / "stability_limits.csv"))
+        o.write_text(out / "stability.md", "\n".join(text) + "\n")
     n_bad = sum(not r.ok for r in results)
     print(f"{len(results)} stress runs, {n_bad} failed; wrote {out / 'stability.csv'}, {out / 'stability.md'}"
           + (f", {out / 'stability_limits.csv'}" if lim else "") + f" in {time.perf_counter() - t0:.0f} s")

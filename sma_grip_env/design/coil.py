@@ -20,6 +20,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import brentq
 
+from ..params.base import check_array
+from ..params.limits import COIL_DESIGN
 from ..physics.coil import check_interval, check_positive, force_from_stress_N, shear_strain_at_pitch
 
 __all__ = ["CoilDesign", "design_coil", "required_force_and_stress", "coil_diameter_for_force_m"]
@@ -115,6 +117,8 @@ def design_coil(F_A_N, F_M_N, stroke_m, d_m, D_m, alpha_i_rad, G_A_Pa=18.26e9, G
     check_interval("nu", nu, -0.999, 0.5)
     check_interval("gamma_L", gamma_L, 0.0, 1.0)
     check_interval("xi_detwinned", xi_detwinned, 0.0, 1.0)
+    for name, value in (("F_A_N", F_A_N), ("F_M_N", F_M_N), ("stroke_m", stroke_m), ("d_m", d_m), ("D_m", D_m)):
+        check_array(name, value, COIL_DESIGN[name])
     if np.any(np.asarray(D_m) <= np.asarray(d_m)):
         raise ValueError(f"D_m={D_m!r} must exceed the wire diameter d_m={d_m!r}")
     args = np.broadcast_arrays(*(np.asarray(v, dtype=float) for v in

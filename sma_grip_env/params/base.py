@@ -130,7 +130,7 @@ def coerce(label: str, value: Any, lim: Limit) -> Any:
         return bool(value)
     if lim.kind == "choice":
         if not isinstance(value, str) or value not in lim.choices:
-            raise ParameterError(f"{label}: must be {lim.describe()}, got {value!r}")
+            raise ParameterError(f"{label}: unknown {label.split('.')[-1]} {value!r} (must be {lim.describe()})")
         return value
     if lim.kind == "text":
         if isinstance(value, os.PathLike):
@@ -153,6 +153,17 @@ def coerce(label: str, value: Any, lim: Limit) -> Any:
             raise ParameterError(f"{label}: must be {lim.describe()}, got {value!r}")
         return x
     return _real(label, value, lim)
+
+
+def check_array(label: str, value: Any, lim: Limit) -> None:
+    """Every entry of a number or array ``value`` within ``lim`` (array inputs of the design tools)."""
+    try:
+        a = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ParameterError(f"{label}: expected numbers, got {value!r}") from None
+    for x in a.reshape(-1):
+        if not lim.contains(float(x)):
+            raise ParameterError(f"{label}: must be within {lim.describe()}, got {float(x)!r}")
 
 
 def check_fields(obj: Any, table: dict[str, Limit] | None = None, prefix: str | None = None) -> None:

@@ -146,6 +146,15 @@ RANDOMIZATION: dict[str, Limit] = {
                                      "must give a valid preset", n=2, unit="K"),
 }
 
+#: inputs of :func:`sma_grip_env.design.design_coil` / ``sma-grip coil-design`` (SI)
+COIL_DESIGN: dict[str, Limit] = {
+    "F_A_N": Limit(0.0, 1000.0, "actuator force of a single SMA coil (thesis: 10-30 N)", lo_open=True, unit="N"),
+    "F_M_N": Limit(0.0, 1000.0, "as F_A_N, and below it", unit="N"),
+    "stroke_m": Limit(0.0, 1.0, "a tendon stroke up to 1 m (thesis: 40-90 mm)", lo_open=True, unit="m"),
+    "d_m": COIL["d_m"],
+    "D_m": COIL["D_m"],
+}
+
 #: class name -> (label prefix of its messages, table)
 TABLES: dict[str, tuple[str, dict[str, Limit]]] = {
     "FingerParams": ("FingerParams.", FINGER),
@@ -168,6 +177,7 @@ DOC_BLOCKS = (
     ("Env arguments", "", TASK),
     ("Reward weights (`reward=dict(...)`)", "reward.", REWARD),
     ("Randomization (`randomization=dict(...)`)", "randomization.", RANDOMIZATION),
+    ("Coil design (`design_coil`, `sma-grip coil-design`)", "design_coil ", COIL_DESIGN),
 )
 
 
