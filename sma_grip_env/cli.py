@@ -84,26 +84,24 @@ def nonnegative_float(text: str) -> float:
     return v
 
 
-def nonnegative_int(text: str) -> int:
-    """argparse type: an integer >= 0 (e.g. a seed)."""
+def _int_at_least(text: str, lo: int) -> int:
     try:
         v = int(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"must be >= 0, got {text!r}")
+    if v < lo:
+        raise argparse.ArgumentTypeError(f"must be >= {lo}, got {text!r}")
     return v
+
+
+def nonnegative_int(text: str) -> int:
+    """argparse type: an integer >= 0 (e.g. a seed)."""
+    return _int_at_least(text, 0)
 
 
 def positive_int(text: str) -> int:
     """argparse type: an integer >= 1."""
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1, got {text!r}")
-    return v
+    return _int_at_least(text, 1)
 
 
 def float_triple(text: str) -> tuple[float, float, float]:
