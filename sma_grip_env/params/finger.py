@@ -51,7 +51,8 @@ class FingerParams:
         if any(t >= self.H_m for t in self.t_m):
             raise ParameterError(f"FingerParams.t_m: flexure thickness {self.t_m} must be below the link height H_m={self.H_m}")
         if any(self.Hr_m <= t / 2 for t in self.t_m):
-            raise ParameterError("FingerParams.Hr_m: routing hole must sit above the flexure mid-plane (H_r > t_i/2)")
+            raise ParameterError(f"FingerParams.Hr_m: routing hole must sit above the flexure mid-plane (Hr_m > t_m/2; "
+                                  f"Hr_m={self.Hr_m!r}, t_m={self.t_m!r})")
 
     # ---- derived quantities (computed, never stored) ----
     @property

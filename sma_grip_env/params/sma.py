@@ -30,7 +30,7 @@ class CoilParams:
         if self.alpha_i_rad >= math.pi / 2:
             raise ParameterError("CoilParams.alpha_i_rad: pitch angle must be below 90 degrees")
         if self.D_m <= self.d_m:
-            raise ParameterError("CoilParams.D_m: coil diameter must exceed the wire diameter")
+            raise ParameterError(f"CoilParams.D_m: coil diameter {self.D_m!r} must exceed the wire diameter d_m={self.d_m!r}")
 
     @property
     def wire_length_m(self) -> float:
