@@ -1,5 +1,7 @@
 """Numerical stress tests: adversarial actions, extreme but valid parameters, long batched runs,
-and the stability limits of the explicit integrators.
+extreme inputs up to the accepted limits (currents to ``CURRENT_LIMIT_A``, the ends of the
+convection and control-step ranges: :func:`extreme_scenarios`), and the stability limits of
+the explicit integrators.
 
 Invariants checked on every control step of every env (:func:`stress_run`):
 
@@ -40,6 +42,7 @@ import numpy as np
 
 from .. import system as S
 from ..params import Preset, load_preset, override
+from ..params.limits import CURRENT_LIMIT_A, TASK, THERMAL
 from ..physics import thermal
 from ..integrators import step_by_method
 from ..physics._jit import njit
@@ -352,7 +355,27 @@ def scenarios(quick: bool = False) -> list[Scenario]:
             Scenario(f"{p}/flexures 100x stiffer, 1 kHz PWM 10 A, dt 1 ms", p, "pwm", 10.0, 1e-3, 100 // k, 10000,
                      stiff=100.0),
         ]
+        out += extreme_scenarios(p, k)
     return out
+
+
+def extreme_scenarios(p: str, k: int = 1) -> list[Scenario]:
+    """Extreme inputs (issue 14): currents up to the accepted limit (params.limits.CURRENT_LIMIT_A)
+    at the ends of the convection range (0.1-1e4 W/m^2K) and of the control-step range
+    (0.1 ms, 1 s)."""
+    I = CURRENT_LIMIT_A
+    lo, hi = THERMAL["h_W_m2K"].lo, THERMAL["h_W_m2K"].hi
+    dt_lo, dt_hi = TASK["dt_s"].lo, TASK["dt_s"].hi
+    return [
+        Scenario(f"{p}/extreme: random 0-{I:g} A (the limit), h {lo:g}-{hi:g}, dt 20 ms", p, "random", I, 0.02,
+                 100 // k, 2000, convection=(lo, hi)),
+        Scenario(f"{p}/extreme: bang-bang 0 or {I:g} A, dt 20 ms", p, "bang_bang", I, 0.02, 100 // k, 2000),
+        Scenario(f"{p}/extreme: full {I:g} A, h {lo:g}-{hi:g}, dt {dt_hi:g} s", p, "full", I, dt_hi, 100 // k, 200,
+                 convection=(lo, hi)),
+        Scenario(f"{p}/extreme: PWM {I:g} A every step, dt {dt_lo * 1e3:g} ms", p, "pwm", I, dt_lo, 10, 10000),
+        Scenario(f"{p}/extreme: random 0-{I:g} A, dt {dt_hi:g} s, quasistatic", p, "random", I, dt_hi, 100 // k, 200,
+                 convection=(lo, hi), scene="quasistatic"),
+    ]
 
 
 def scenario_model(sc: Scenario) -> S.Model:
@@ -569,11 +592,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--quick", action="store_true", help="10x smaller batches, nominal fingers' limits only")
     ap.add_argument("--out", default="runs/bench", help="output directory")
     ap.add_argument("--no-limits", action="store_true", help="skip the explicit-scheme limit search")
+    ap.add_argument("--only", default="", metavar="TEXT", help="run only the stress scenarios whose name contains TEXT "
+                    "(e.g. 'extreme')")
     args = ap.parse_args(argv)
     out = Outputs.check_dir(args.out, "--out")   # before the work; the files are written at the end, or none
     t0 = time.perf_counter()
     results = []
-    for sc in scenarios(args.quick):
+    for sc in (sc for sc in scenarios(args.quick) if args.only in sc.name):
         r = run_scenario(sc)
         results.append(r)
         print(f"[stress] {sc.name}: {r.env_steps:,} env-steps in {r.wall_s:.1f} s, {'ok' if r.ok else 'FAILED'}"
