@@ -154,9 +154,19 @@ def build_model(params: ModelParams, scene: str | Scene = "full") -> Model:
         table = np.zeros_like(grid)
     force = ForceK(model=FORCE_MODELS[fo.model], delta0=fo.delta0_m, k=fo.k_N_m, delta_max=fo.delta_max_m,
                    grid0=0.0, dgrid=float(grid[1] - grid[0]), table=table, c_t=fo.tendon_compliance_m_N)
+    for xi in (0.0, 1.0):
+        theta, ok = _equilibrium_status(xi, np.zeros(3), fm, force)
+        if not ok or not np.all(np.abs(theta) < 2 * math.pi):
+            raise ParameterError(f"the finger has no static equilibrium with the wire at xi = {xi:g} (tendon force "
+                                 "and gravity against the flexures: the preset cannot hold a pose)")
     return Model(params=params, scene=sc, finger=fm, thermal=thermal.thermal_k(c, th),
                  kinetics=thermal.kinetics_k(params.kinetics, coil=c), force=force,
                  linear_thermal=thermal.is_linear(th), relax=bool(np.any(fm.K_relax > 0)))
+
+
+@njit
+def _equilibrium_status(xi, theta0, fm, fo):
+    return fg.static_equilibrium_status_1(tendon_force_of_excursion_1, (xi, fo), theta0, fm)
 
 
 def with_parameter_sets(model: Model, presets_params: list[ModelParams]) -> Model:
@@ -432,6 +442,13 @@ def finger_dfdt(t, y, xi_a, xi_b, t_a, h, fm, fo, coriolis, relax):
 
 
 # ------------------------------------------------------------------ the step kernel
+XI_SPLIT = 0.1
+"""Largest change of the austenite fraction over one finger step: a sub-step whose xi changes
+more (a wire heated by several amperes through its transformation band within milliseconds)
+is integrated as ceil(|dxi| / XI_SPLIT) finger steps. ROS2 at 5 ms diverged on a 0.47 jump
+with the finger moving fast; nominal runs change xi by < 0.035 per 5 ms and never split."""
+
+
 @njit
 def step_env_1(Te, xe, y, i, dt, n_sub, p, th, kin, fm, fo, dynamic, method, coriolis, relax, linear):
     """One env over one control step at current i: returns (T, xi, y, joule) with the finger
@@ -454,8 +471,17 @@ def step_env_1(Te, xe, y, i, dt, n_sub, p, th, kin, fm, fo, dynamic, method, cor
             T1, x1, dJ, _, _ = thermal.enthalpy_step_1(th, kin, p, Te, xe, i, h, cA * F, cM * F)
             J += dJ
         if dynamic:
-            y = step_by_method(method, finger_rhs, finger_jac, finger_dfdt, k * h, y, h,
-                               (xe, x1, k * h, h, fm, fo, coriolis, relax))
+            m = 1 if abs(x1 - xe) <= XI_SPLIT else int(math.ceil(abs(x1 - xe) / XI_SPLIT))
+            if m == 1:
+                y = step_by_method(method, finger_rhs, finger_jac, finger_dfdt, k * h, y, h,
+                                   (xe, x1, k * h, h, fm, fo, coriolis, relax))
+            else:  # the wire transformed fast: m finger steps, xi linear across them (docs/model.md §5.1)
+                hs = h / m
+                for j in range(m):
+                    ta = k * h + j * hs
+                    y = step_by_method(method, finger_rhs, finger_jac, finger_dfdt, ta, y, hs,
+                                       (xe + (x1 - xe) * j / m, xe + (x1 - xe) * (j + 1) / m, ta, hs, fm, fo,
+                                        coriolis, relax))
         Te = T1
         xe = x1
     if not dynamic:

@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .base import ParameterError, check_nonnegative, check_positive, check_triple, param
+from .base import ParameterError, check_fields, check_nonnegative, check_positive, check_triple, param
 
 
 @dataclass(frozen=True)
@@ -48,6 +48,7 @@ class FingerParams:
         "penetration, then linearly (a C1 force, a C2 potential)", default=0.01)
 
     def __post_init__(self) -> None:
+        check_fields(self)
         check_triple(self, "t_m", "Lf_m")
         check_positive(self, "L0_m", "L1_m", "L2_m", "L3_m", "t_m", "Lf_m", "H_m", "w_m", "Hr_m",
                        "E_Pa", "rho_kg_m3", "relax_time_s")
@@ -57,7 +58,8 @@ class FingerParams:
         if any(t >= self.H_m for t in self.t_m):
             raise ParameterError(f"FingerParams.t_m: flexure thickness {self.t_m} must be below the link height H_m={self.H_m}")
         if any(self.Hr_m <= t / 2 for t in self.t_m):
-            raise ParameterError("FingerParams.Hr_m: routing hole must sit above the flexure mid-plane (H_r > t_i/2)")
+            raise ParameterError(f"FingerParams.Hr_m: routing hole must sit above the flexure mid-plane (Hr_m > t_m/2; "
+                                  f"Hr_m={self.Hr_m!r}, t_m={self.t_m!r})")
 
     # ---- derived quantities (computed, never stored) ----
     @property

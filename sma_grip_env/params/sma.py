@@ -9,7 +9,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from .base import ParameterError, check_choice, check_nonnegative, check_positive, param
+from .base import ParameterError, check_fields, check_choice, check_nonnegative, check_positive, param
 
 KELVIN_OFFSET = 273.15
 
@@ -24,12 +24,13 @@ class CoilParams:
     alpha_i_rad: float = param("initial (trained) pitch angle alpha_i")
 
     def __post_init__(self) -> None:
+        check_fields(self)
         check_positive(self, "d_m", "D_m", "n_loops")
         check_nonnegative(self, "alpha_i_rad")
         if self.alpha_i_rad >= math.pi / 2:
             raise ParameterError("CoilParams.alpha_i_rad: pitch angle must be below 90 degrees")
         if self.D_m <= self.d_m:
-            raise ParameterError("CoilParams.D_m: coil diameter must exceed the wire diameter")
+            raise ParameterError(f"CoilParams.D_m: coil diameter {self.D_m!r} must exceed the wire diameter d_m={self.d_m!r}")
 
     @property
     def wire_length_m(self) -> float:
@@ -69,6 +70,7 @@ class ThermalParams:
     latent_heat_J_kg: float = param("latent heat of transformation (Dynalloy 24.2 J/g; 0 = off)", default=0.0)
 
     def __post_init__(self) -> None:
+        check_fields(self)
         check_positive(self, "T_amb_K", "rho_kg_m3", "c_J_kgK", "h_W_m2K", "convection_scale",
                        "R_ohm", "resistivity_M_ohm_m", "resistivity_A_ohm_m")
         check_nonnegative(self, "emissivity", "latent_heat_J_kg")
@@ -99,6 +101,7 @@ class KineticsParams:
         default=0.0)
 
     def __post_init__(self) -> None:
+        check_fields(self)
         check_positive(self, "As_K", "Af_K", "Ms_K", "Mf_K")
         check_nonnegative(self, "stress_shift_M_K_per_MPa", "stress_shift_A_K_per_MPa")
         if self.As_K >= self.Af_K:
@@ -138,6 +141,7 @@ class ForceParams:
                            "inf = rigid tendon", default=math.inf)
 
     def __post_init__(self) -> None:
+        check_fields(self)
         check_choice(self, "model", ("thesis", "two_state"))
         if not (isinstance(self.k_t_N_m, (int, float)) and self.k_t_N_m > 0 and not math.isnan(self.k_t_N_m)):
             raise ParameterError(f"ForceParams.k_t_N_m: must be > 0 (inf = rigid tendon), got {self.k_t_N_m!r}")
