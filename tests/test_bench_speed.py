@@ -14,12 +14,13 @@ def test_speed_rows_and_table(monkeypatch):
     monkeypatch.setattr(speed.numba, "get_num_threads", lambda: 2)
     rows = speed.run(steps=30, vector_steps=2, scenes=("fast",), vector_sizes=(4,), rounds=3)
     names = [r.name for r in rows]
-    assert names[:2] == ["Pendulum-v1", "SMAGrip-v0 scene=fast"]
-    assert names[2] == "SMAGrip-v0 vector scene=full threads=1"
-    assert names[3] == "SMAGrip-v0 vector scene=full threads=2"  # the threaded step
+    assert names[:3] == ["Pendulum-v1", "SMAGrip-v0 scene=fast",
+                         "SMAGrip-v0 scene=full, no compliance/contact/stress shift"]  # what the new terms cost
+    assert names[3] == "SMAGrip-v0 vector scene=full threads=1"
+    assert names[4] == "SMAGrip-v0 vector scene=full threads=2"  # the threaded step
     assert all(r.env_steps_per_s > 0 and r.peer_env_steps_per_s > 0 for r in rows)
     assert all(r.ratio_min <= r.ratio <= r.ratio_max for r in rows)
-    assert [r.peer for r in rows] == ["CartPole-v1"] * 2 + ["CartPole-v1 vector"] * 2
+    assert [r.peer for r in rows] == ["CartPole-v1"] * 3 + ["CartPole-v1 vector"] * 2
     table = speed.markdown(rows)
     assert table.count("\n") == len(rows) + 1 and "ratio (median of rounds)" in table
 

@@ -21,16 +21,19 @@ from .thermostat import ThermostatController
 # --- tuned settings ------------------------------------------------------------------------------
 # Found with `sma-grip evaluate --tune --episodes 20 --seed 0` (preset default = calibrated,
 # scene full, dt 20 ms, I_max 2.5 A, 3 cycles, t_hold 1 s, no randomization; grids in
-# tuning.py and docs/controllers.md; 2.6 min on 2 cores).
-# on/off: 455 settings; the fastest without overheating; at I_max every on-time that closes
-# the cold first cycle overheats the warm later cycles, so the winner is a lower current.
+# tuning.py and docs/controllers.md), re-run on the refitted default of the fidelity pass
+# (tendon compliance, contact, stress-shifted transformation; the coil cools slowly).
+# on/off: no setting of the 928 tried (0.75-2.5 A, 0.5-12 s) completes the three cycles
+# without overheating: an on-time that closes the cold first cycle overheats the warm later
+# ones, a lower current closes so slowly (~31 s cycles) that the 120 s episode ends first.
+# The setting below is the previous default's winner, kept as the open-loop example.
 ONOFF_TUNED = {"current_A": 1.25, "on_time_s": 4.97}
 # PWM: 267 settings; no current while holding (the hysteretic flexures hold the finger).
-PWM_TUNED = {"frequency_Hz": 5.0, "duty_close": 0.5, "duty_hold": 0.0}
-# thermostat: 722 settings; closing set point Af - 3 K (95 C) with a 0.5 K band: the
-# calibrated finger closes by creep at a wire just short of fully austenitic; the hold set
-# point Ms - 8 K is never reached during the 1 s hold (= no hold current).
-THERMOSTAT_TUNED = {"close_offset_K": -3.0, "hold_offset_K": -8.0, "band_K": 0.5}
+PWM_TUNED = {"frequency_Hz": 25.0, "duty_close": 0.3, "duty_hold": 0.0}
+# thermostat: 1226 settings; closing set point Af + 1 K with a 0.5 K band; the hold set
+# point is never reached during the 1 s hold (every hold offset from Ms - 20 K to Ms - 8 K
+# gives the same 22.00 s cycle: no hold current).
+THERMOSTAT_TUNED = {"close_offset_K": 1.0, "hold_offset_K": -20.0, "band_K": 0.5}
 
 
 @dataclass(frozen=True)
