@@ -188,3 +188,31 @@ def test_fixed_step_matches_reference_with_every_new_term():
     dT = np.max(np.abs(run["temperature_C"] - ref["temperature_C"]))
     assert dth < 0.1, dth
     assert dT < 0.05, dT
+
+
+# ---------------------------------------------------------------- the thesis preset, bit for bit
+def test_thesis_env_bit_identical_to_the_first_pass():
+    """The second-pass physics leaves the pinned `thesis` preset alone: observations and
+    rewards of SMAGripThesis-v0 in every scene, 1500 random-action steps across resets, equal
+    to the float64 bit those recorded at commit 40b7bab (tests/data/thesis_first_pass.npz,
+    written by that commit's code with the reward defaults of the time, given here
+    explicitly)."""
+    from pathlib import Path
+
+    import gymnasium as gym
+
+    import sma_grip_env  # noqa: F401
+
+    rec = np.load(Path(__file__).parent / "data" / "thesis_first_pass.npz")
+    old_reward = dict(shaping=1.0, shaping_thermal=1.0, shaping_gamma=1.0)
+    for scene in ("full", "fast", "quasistatic"):
+        env = gym.make("sma_grip_env:SMAGripThesis-v0", scene=scene, reward=old_reward)
+        obs, _ = env.reset(seed=3)
+        rng = np.random.default_rng(0)
+        rows = []
+        for _ in range(1500):
+            obs, r, term, trunc, _ = env.step(rng.uniform(-1, 1, size=(1,)).astype(np.float32))
+            rows.append(np.concatenate([obs.astype(np.float64), [r]]))
+            if term or trunc:
+                obs, _ = env.reset()
+        np.testing.assert_array_equal(np.array(rows), rec[scene], err_msg=scene)
