@@ -4,15 +4,16 @@ args:
   seed: 0
   total_timesteps: 1500000
   randomize: true
-  run_name: bc-rand-long
-  runs_dir: runs  # trained outside the repository, then moved to runs/ppo-default-rand
+  run_name: bc-rand
+  runs_dir: runs
   eval_every: 50000
   eval_episodes: 16
   checkpoint_every: 250000
   tensorboard: false
-  progress: false
+  progress: true
   torch_threads: 1
   bc_from: thermostat-tuned
+  bc_margin_s: 0.02
   bc_episodes: 16
   bc_epochs: 300
   value_warmup_steps: 100000
@@ -20,14 +21,14 @@ args:
 env_id: SMAGrip-v0
 env_kwargs:
   preset: default
-  reward:  # explicit since issue 18 (the env's default is no shaping); the run used these
+  reward:
     shaping: 1.0
     shaping_thermal: 1.0
     shaping_gamma: 0.998
   randomization: true
 hyperparameters:
   n_envs: 16
-  n_timesteps: 1000000.0
+  n_timesteps: 300000.0
   policy: MlpPolicy
   n_steps: 256
   batch_size: 1024
@@ -48,9 +49,16 @@ hyperparameters:
     activation_fn: tanh
     log_std_init: -2.0
   env_kwargs: {}
+  warm_start:
+    controller: optimal
+    margin_s: 0.02
+    episodes: 16
+    epochs: 300
+    value_warmup_steps: 100000.0
+    freeze_normalization: true
 total_timesteps: 1500000
 behaviour_cloning:
-  samples: 53269
-  mse: 0.07622550427913666
-  seconds: 29.3
-wall_time_s: 289.9
+  samples: 65426
+  mse: 0.03795159235596657
+  seconds: 30.5
+wall_time_s: 346.7

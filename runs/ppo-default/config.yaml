@@ -2,15 +2,15 @@ args:
   env_id: SMAGrip-v0
   config: configs/ppo.yaml
   seed: 0
-  total_timesteps: 600000
+  total_timesteps: 0
   randomize: false
-  run_name: bco-m20
-  runs_dir: runs  # trained outside the repository, then moved to runs/ppo-default
+  run_name: ''
+  runs_dir: runs
   eval_every: 50000
   eval_episodes: 16
   checkpoint_every: 250000
   tensorboard: false
-  progress: false
+  progress: true
   torch_threads: 1
   bc_from: optimal
   bc_margin_s: 0.02
@@ -21,13 +21,13 @@ args:
 env_id: SMAGrip-v0
 env_kwargs:
   preset: default
-  reward:  # explicit since issue 18 (the env's default is no shaping); the run used these
+  reward:
     shaping: 1.0
     shaping_thermal: 1.0
     shaping_gamma: 0.998
 hyperparameters:
   n_envs: 16
-  n_timesteps: 1000000.0
+  n_timesteps: 300000.0
   policy: MlpPolicy
   n_steps: 256
   batch_size: 1024
@@ -48,9 +48,16 @@ hyperparameters:
     activation_fn: tanh
     log_std_init: -2.0
   env_kwargs: {}
-total_timesteps: 600000
+  warm_start:
+    controller: optimal
+    margin_s: 0.02
+    episodes: 16
+    epochs: 300
+    value_warmup_steps: 100000.0
+    freeze_normalization: true
+total_timesteps: 300000
 behaviour_cloning:
-  samples: 35904
-  mse: 0.0004475082678254694
-  seconds: 69.8
-wall_time_s: 160.0
+  samples: 51328
+  mse: 0.000194986118003726
+  seconds: 123.1
+wall_time_s: 188.7
