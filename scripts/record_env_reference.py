@@ -31,25 +31,28 @@ OUT = ROOT / "tests" / "data" / "env_reference.npz"
 
 # the reward weights the data were recorded with (the defaults until issue 18 turned the shaping off)
 RECORDED_REWARD = dict(shaping=1.0, shaping_thermal=1.0, shaping_gamma=1.0)
+# the default preset the data were recorded with (before the second fidelity pass refitted it):
+# passed explicitly, like the reward weights
+FIRST_PASS_DEFAULT = str(ROOT / "tests" / "data" / "default_first_pass.yaml")
 
 # name -> (env kwargs, reset options, n_steps, seed)
 SINGLE = {
-    "default_full": (dict(n_cycles=2, t_hold_s=0.3, max_episode_s=30.0, reward=RECORDED_REWARD), {}, 3000, 1),
-    "default_full_rand": (dict(n_cycles=2, t_hold_s=0.3, max_episode_s=30.0, randomization=True,
+    "default_full": (dict(preset=FIRST_PASS_DEFAULT, n_cycles=2, t_hold_s=0.3, max_episode_s=30.0, reward=RECORDED_REWARD), {}, 3000, 1),
+    "default_full_rand": (dict(preset=FIRST_PASS_DEFAULT, n_cycles=2, t_hold_s=0.3, max_episode_s=30.0, randomization=True,
                                  reward=RECORDED_REWARD), {}, 3000, 2),
     "thesis_full": (dict(preset="thesis", n_cycles=2, t_hold_s=0.3, max_episode_s=5.0, reward=RECORDED_REWARD),
                     {}, 800, 3),
     "thesis_fast_rand": (dict(preset="thesis", scene="fast", n_cycles=1, t_hold_s=0.2, max_episode_s=4.0,
                               randomization=True, reward=RECORDED_REWARD), {}, 600, 4),
-    "default_quasistatic": (dict(scene="quasistatic", n_cycles=2, t_hold_s=0.3, max_episode_s=30.0,
+    "default_quasistatic": (dict(preset=FIRST_PASS_DEFAULT, scene="quasistatic", n_cycles=2, t_hold_s=0.3, max_episode_s=30.0,
                                  reward=RECORDED_REWARD), {}, 2000, 5),
-    "default_damage": (dict(T_max_C=102.0, T_damage_C=106.0, max_episode_s=3.0,
+    "default_damage": (dict(preset=FIRST_PASS_DEFAULT, T_max_C=102.0, T_damage_C=106.0, max_episode_s=3.0,
                             reward=dict(energy=0.3, shaping=0.5, shaping_thermal=2.0, shaping_gamma=1.0)), {}, 400, 6),
-    "default_hot_start": (dict(n_cycles=1, t_hold_s=0.2, max_episode_s=12.0, dt_s=0.03, reward=RECORDED_REWARD),
+    "default_hot_start": (dict(preset=FIRST_PASS_DEFAULT, n_cycles=1, t_hold_s=0.2, max_episode_s=12.0, dt_s=0.03, reward=RECORDED_REWARD),
                           {"initial_temperature_C": 95.0}, 800, 7),
 }
 VECTOR = {
-    "vector_default_rand": (dict(n_cycles=1, t_hold_s=0.2, max_episode_s=2.4, T_max_C=102.0, T_damage_C=106.0,
+    "vector_default_rand": (dict(preset=FIRST_PASS_DEFAULT, n_cycles=1, t_hold_s=0.2, max_episode_s=2.4, T_max_C=102.0, T_damage_C=106.0,
                                  randomization=True, reward=RECORDED_REWARD), 4, 300, 8),
     "vector_thesis": (dict(preset="thesis", n_cycles=2, t_hold_s=0.2, max_episode_s=4.0, reward=RECORDED_REWARD),
                       3, 500, 9),

@@ -10,7 +10,8 @@ thesis does not say how long the finger sat at A) and pulled to A by the cold co
 the pulse follows; :func:`measure_experiment` turns the trajectory into the numbers the
 thesis reports, each defined below in terms of the coil stretch
 
-    delta(t) = delta0 - Delta(theta(t))     (SPEC §2: delta0 minus the tendon excursion)
+    delta(t) = delta0 - Delta(theta(t)) - F(t) / k_t     (docs/model.md §2.4: the stage's travel
+                                                          minus the tendon excursion and its stretch)
 
 which is what the thesis tracked on the SMA-to-tendon mount (Fig. 5.4b).
 
@@ -245,8 +246,9 @@ FIT_PARAMETERS: tuple[FitParameter, ...] = (
                  "the Dynalloy/thesis 836.8 (0.2 cal/g K) is the upper end"),
     FitParameter("thermal.convection_scale", 0.3, 1.5, False,
                  "multiplier on Churchill-Chu natural convection of a straight wire: coil shielding "
-                 "(< 1) or drafts (> 1); 0.33 is Churchill-Chu with the coil's outer diameter D + d as the "
-                 "length scale (the coil cooling as one cylinder), the fully shielded end"),
+                 "(< 1) or drafts (> 1); 0.3 is Churchill-Chu with the coil's outer diameter D + d as the "
+                 "length scale applied to the wire's area, the most pessimistic estimate (one cylinder on its "
+                 "own outer area: 0.55-0.9)"),
     FitParameter("finger.E_Pa", 25e6, 80e6, False,
                  "relaxed (long-time) modulus of the printed TPU 95A; the data-sheet flexural modulus "
                  "78.7 MPa (a ~1 min test) is the upper end"),

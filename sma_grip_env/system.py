@@ -1,7 +1,7 @@
 """The coupled SMA–finger system: state, scenes, and one control step (SPEC §1).
 
     current i -> thermal (T) -> kinetics (xi) -> coil force F(delta, xi) -> tendon -> finger (theta)
-                                                  ^-- coil stretch delta = delta0 - Delta(theta) --'
+                       ^-- stress shift (F) --'  ^-- delta = delta0 - Delta(theta) - F / k_t --'
 
 The equations live in :mod:`sma_grip_env.physics` as compiled scalar functions; this
 module couples them. :func:`step` advances a whole batch in one compiled call
@@ -107,7 +107,7 @@ class ForceK(NamedTuple):
     """Coil force law for the kernels."""
 
     model: int             # 0 thesis (eq. 4.47), 1 two-state
-    delta0: float          # m, coil stretch with the finger straight
+    delta0: float          # m, mounting stretch (coil + tendon) with the finger straight
     k: float               # N/m, austenite stiffness
     delta_max: float       # m
     grid0: float           # m, first point of the martensite table
@@ -211,7 +211,7 @@ def tendon_force_1(delta, xi, fo):
     return 0.0, 0.0, 0.0
 
 
-TENDON_SOLVE_MAX_ITER = 60
+TENDON_SOLVE_MAX_ITER = 100
 
 
 @njit_inline
@@ -225,7 +225,8 @@ def tendon_1(excursion, xi, fo):
     left side increases strictly (F_coil rises with delta). F_coil is piecewise linear in
     delta (the linear austenite line, the tabulated martensite curve, the clamp), so Newton
     safeguarded by the bracket [u - c_t F_coil(u), u] (u = delta0 - Delta) ends exactly on
-    the root's segment within a few iterations.
+    the root's segment within a few iterations (a step that would leave the bracket, or land
+    on its end, bisects instead: the bracket halves at least every other iteration).
 
     Returns (F, dF/d(excursion), dF/d(xi), delta). With the series stiffness
     k_s = dF_coil/d delta: dF/d(excursion) = -k_s / (1 + c_t k_s), dF/dxi = (dF_coil/dxi)
@@ -242,18 +243,21 @@ def tendon_1(excursion, xi, fo):
     hi = u
     lo = u - c * F
     d = u - c * F / (1.0 + c * kd)       # Newton from the slack end
+    tol = 1e-15 * (1.0 + abs(u))
     for _ in range(TENDON_SOLVE_MAX_ITER):
-        if not (lo <= d <= hi):
-            d = 0.5 * (lo + hi)
+        if not (lo < d < hi):              # strictly inside, else bisect (a Newton step onto an
+            d = 0.5 * (lo + hi)            # end of the bracket can cycle between the ends)
         F, kd, kx = tendon_force_1(d, xi, fo)
         phi = d + c * F - u
+        if phi == 0.0:
+            break
         if phi > 0.0:
             hi = d
         else:
             lo = d
         step = phi / (1.0 + c * kd)
         d -= step
-        if abs(step) <= 1e-15 * (1.0 + abs(u)) or hi - lo <= 1e-15 * (1.0 + abs(u)):
+        if abs(step) <= tol or hi - lo <= tol:
             break
     F, kd, kx = tendon_force_1(d, xi, fo)
     den = 1.0 + c * kd
@@ -451,10 +455,12 @@ with the finger moving fast; nominal runs change xi by < 0.035 per 5 ms and neve
 
 @njit
 def step_env_1(Te, xe, y, i, dt, n_sub, p, th, kin, fm, fo, dynamic, method, coriolis, relax, linear):
-    """One env over one control step at current i: returns (T, xi, y, joule) with the finger
-    state y = (q, q', [theta_v]) (a new array) and joule = sum_k i^2 R(xi_k) h."""
+    """One env over one control step at current i: returns (T, xi, y, joule, convected) with
+    the finger state y = (q, q', [theta_v]) (a new array), joule = sum_k i^2 R(xi_k) h and
+    the heat convected and radiated by the enthalpy sub-steps (0 on the closed-form path)."""
     h = dt / n_sub
     J = 0.0
+    Cv = 0.0
     cM = kin.dTM_dF[p]
     cA = kin.dTA_dF[p]
     for k in range(n_sub):
@@ -468,8 +474,9 @@ def step_env_1(Te, xe, y, i, dt, n_sub, p, th, kin, fm, fo, dynamic, method, cor
             As, Af, Ms, Mf = thermal.shifted_1(kin, p, cA * F, cM * F)
             x1 = kn.update_xi_1(xe, T1, As, Af, Ms, Mf)
         else:
-            T1, x1, dJ, _, _ = thermal.enthalpy_step_1(th, kin, p, Te, xe, i, h, cA * F, cM * F)
+            T1, x1, dJ, dC, _ = thermal.enthalpy_step_1(th, kin, p, Te, xe, i, h, cA * F, cM * F)
             J += dJ
+            Cv += dC
         if dynamic:
             m = 1 if abs(x1 - xe) <= XI_SPLIT else int(math.ceil(abs(x1 - xe) / XI_SPLIT))
             if m == 1:
@@ -494,18 +501,21 @@ def step_env_1(Te, xe, y, i, dt, n_sub, p, th, kin, fm, fo, dynamic, method, cor
         y[1] = theta[0] + theta[1]
         y[2] = y[1] + theta[2]
         y[3:6] = 0.0
-    return Te, xe, y, J
+    return Te, xe, y, J, Cv
 
 
 @njit
-def _step_kernel(T, xi, Y, current, dt, n_sub, th, kin, fm, fo, dynamic, method, coriolis, relax, linear, joule):
+def _step_kernel(T, xi, Y, current, dt, n_sub, th, kin, fm, fo, dynamic, method, coriolis, relax, linear, joule,
+                 convected):
     """Advance every env of the batch by one control step (in place); joule[e] gets the
-    electrical energy sum_k i^2 R(xi_k) h of the step."""
+    electrical energy sum_k i^2 R(xi_k) h of the step, convected[e] the heat the enthalpy
+    sub-steps lost to the air (see :func:`step_env_1`)."""
     per_env = th.T_amb.shape[0] > 1
     fs = fg.scalar_model(fm)
     for e in range(T.shape[0]):
-        T[e], xi[e], Y[e], joule[e] = step_env_1(T[e], xi[e], Y[e].copy(), current[e], dt, n_sub, e if per_env else 0,
-                                                 th, kin, fs, fo, dynamic, method, coriolis, relax, linear)
+        T[e], xi[e], Y[e], joule[e], convected[e] = step_env_1(
+            T[e], xi[e], Y[e].copy(), current[e], dt, n_sub, e if per_env else 0, th, kin, fs, fo, dynamic, method,
+            coriolis, relax, linear)
 
 
 def n_substeps(dt_s: float, model: Model) -> int:
@@ -519,8 +529,10 @@ def _pack(state: State, model: Model, B: int) -> np.ndarray:
     return np.ascontiguousarray(np.concatenate(parts, axis=-1), dtype=float)
 
 
-def step_with_energy(state: State, current_A, dt_s: float, model: Model) -> tuple[State, np.ndarray]:
-    """Advance by one control step at constant current; returns (state, joule_J)."""
+def step_with_energy_terms(state: State, current_A, dt_s: float, model: Model) -> tuple[State, np.ndarray, np.ndarray]:
+    """Advance by one control step at constant current; returns (state, joule_J,
+    convected_J): the electrical energy of the step and the heat its enthalpy sub-steps
+    convected and radiated (0 where the closed form steps the temperature)."""
     if not (math.isfinite(dt_s) and dt_s > 0):
         raise ParameterError(f"dt must be finite and > 0, got {dt_s!r}")
     if not np.all(np.isfinite(current_A)):
@@ -532,15 +544,22 @@ def step_with_energy(state: State, current_A, dt_s: float, model: Model) -> tupl
     Y = _pack(state, model, B)
     cur = np.ascontiguousarray(np.broadcast_to(np.asarray(current_A, dtype=float), shape).reshape(B))
     joule = np.empty(B)
+    conv = np.empty(B)
     sc = model.scene
     _step_kernel(T, xi, Y, cur, float(dt_s), n_substeps(dt_s, model), model.thermal, model.kinetics, model.finger,
                  model.force, sc.finger_dynamics, METHODS[sc.integrator], sc.coriolis, model.relax,
-                 model.linear_thermal, joule)
+                 model.linear_thermal, joule, conv)
     q = Y[:, 0:3]
     thv = Y[:, 6:9] if model.relax else fg.theta_from_q(q)
     new = State(T_K=T.reshape(shape), xi=xi.reshape(shape), q=q.reshape(shape + (3,)),
                 qd=Y[:, 3:6].reshape(shape + (3,)), theta_v=thv.reshape(shape + (3,)))
-    return new, joule.reshape(shape)
+    return new, joule.reshape(shape), conv.reshape(shape)
+
+
+def step_with_energy(state: State, current_A, dt_s: float, model: Model) -> tuple[State, np.ndarray]:
+    """Advance by one control step at constant current; returns (state, joule_J)."""
+    new, joule, _ = step_with_energy_terms(state, current_A, dt_s, model)
+    return new, joule
 
 
 def step(state: State, current_A, dt_s: float, model: Model) -> State:

@@ -36,18 +36,24 @@ def test_rigid_tendon_is_the_coil_law_exactly():
                 assert (F, dFdx, dFdxi, d) == (F0, -dd, dx, m.force.delta0 - exc)
 
 
-@pytest.mark.parametrize("k_t", [500.0, 2000.0, 5e4])
+@pytest.mark.parametrize("k_t", [50.0, 70.0, 500.0, 2000.0, 5e4])
 def test_compliant_tendon_solves_the_series_springs(k_t):
     """delta + F_coil(delta, xi) / k_t = delta0 - Delta, against an independent brentq solve of
-    the same equation on the coil law; F = F_coil(delta) >= 0."""
+    the same equation on the coil law; F = F_coil(delta) >= 0. Down to the softest accepted
+    tendon (50 N/m), over excursions into the slack and the clamp (a Newton step landing on
+    the clamped end of the bracket once cycled there, found in review)."""
     m = S.build_model(_with_force(DEFAULT, k_t_N_m=k_t), "full")
     fo = m.force
-    for exc in np.linspace(0.0, 0.06, 25):
+    for exc in np.linspace(-0.01, 0.09, 101):
         for xi in (0.0, 0.2, 0.7, 1.0):
             F, _, _, d = S.tendon_1(exc, xi, fo)
             u = fo.delta0 - exc
             g = lambda dl: dl + S.tendon_force_1(dl, xi, fo)[0] / k_t - u  # noqa: E731
-            d_ref = brentq(g, u - 40.0 / k_t - 1e-9, u, xtol=1e-15, rtol=1e-15)
+            F_u = S.tendon_force_1(u, xi, fo)[0]
+            if F_u <= 0.0:  # slack: no force, no stretch
+                assert (F, d) == (0.0, u)
+                continue
+            d_ref = brentq(g, u - F_u / k_t - 1e-12, u, xtol=1e-15, rtol=1e-15)
             assert d == pytest.approx(d_ref, abs=1e-12)
             assert F == pytest.approx(S.tendon_force_1(d_ref, xi, fo)[0], abs=1e-9)
             assert F >= 0.0
@@ -216,3 +222,22 @@ def test_thesis_env_bit_identical_to_the_first_pass():
             if term or trunc:
                 obs, _ = env.reset()
         np.testing.assert_array_equal(np.array(rows), rec[scene], err_msg=scene)
+
+
+def test_kernel_applies_the_stress_shift():
+    """A loaded austenitic wire cooled to between Ms and Ms + kappa_M F: with the stress shift
+    (the default) one control step starts the reverse transformation; stress-free it does
+    not begin before Ms."""
+    from sma_grip_env.params import override
+
+    for shift, starts in ((True, True), (False, False)):
+        pre = DEFAULT if shift else override(DEFAULT, {"kinetics": {"stress_shift_M_K_per_MPa": 0.0,
+                                                                    "stress_shift_A_K_per_MPa": 0.0}})
+        m = S.build_model(pre.params, "full")
+        probe = S.initial_state(m, T_K=400.0, xi=1.0)
+        F = float(S.observe(probe, m)["force_N"])
+        kM = float(S.build_model(DEFAULT.params).kinetics.dTM_dF[0])
+        assert kM * F > 5.0  # the shift under this load, K
+        st = S.initial_state(m, T_K=pre.params.kinetics.Ms_K + 0.5 * kM * F, xi=1.0)
+        new = S.step(st, 0.0, 0.02, m)
+        assert (float(new.xi) < 1.0 - 1e-6) == starts, (shift, float(new.xi))

@@ -116,7 +116,7 @@ def reference_advance(book, prev_state, state, joule, task, dt):
     fm = task.model.finger
     ex_prev = S.fg.tendon_excursion(S.fg.theta_from_q(prev_state.q), fm)
     ex = S.fg.tendon_excursion(S.fg.theta_from_q(state.q), fm)
-    F, _ = S.tendon_force(task.model.delta0_m - ex, state.xi, task.model)
+    F, _ = S.tendon(ex, state.xi, task.model)  # the coil's force through the tendon (docs/model.md §2.4)
     T = state.T_K
     over = T > task.T_max_K
     cost = over.astype(float)
@@ -174,7 +174,7 @@ def reference_observe(state, book, task):
     theta = S.fg.theta_from_q(state.q)
     thd = S.fg.theta_from_q(state.qd)
     ex = S.fg.tendon_excursion(theta, fm)
-    F, _ = S.tendon_force(task.model.delta0_m - ex, state.xi, task.model)
+    F, _ = S.tendon(ex, state.xi, task.model)  # the coil's force through the tendon (docs/model.md §2.4)
     grip = ((book.phase == tk.CLOSING) | (book.phase == tk.HOLDING)).astype(float)
     prog = (ex - task.excursion_open_m) / (task.closed_m - task.excursion_open_m)
     cols = [state.T_K - KELVIN_OFFSET, state.xi, theta[..., 0], theta[..., 1], theta[..., 2], F, grip,

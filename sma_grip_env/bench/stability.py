@@ -260,6 +260,7 @@ def stress_run(model: S.Model, action: Callable[[int, int], np.ndarray], dt_s: f
     m = math.radians(ANGLE_MARGIN_DEG)
     n_sub = S.n_substeps(dt_s, model)
     linear = model.linear_thermal
+    shifted = bool(np.any(kin.dTM_dF > 0) or np.any(kin.dTA_dF > 0))
     mc, mL = _per_env(th.mc, B), _per_env(th.mL, B)
     G = _per_env(th.h_const, B) * _per_env(th.A, B)
     R = _per_env(th.R_const, B)
@@ -272,7 +273,7 @@ def stress_run(model: S.Model, action: Callable[[int, int], np.ndarray], dt_s: f
     t0 = time.perf_counter()
     for k in range(n_steps):
         cur = np.ascontiguousarray(action(k, B), dtype=float)
-        new, joule = S.step_with_energy(state, cur, dt_s, model)
+        new, joule, conv_kernel = S.step_with_energy_terms(state, cur, dt_s, model)
         ok = all(np.all(np.isfinite(v)) for v in new) and np.all(np.isfinite(joule))
         if not ok:
             finite, failed = False, k
@@ -285,9 +286,14 @@ def stress_run(model: S.Model, action: Callable[[int, int], np.ndarray], dt_s: f
                 conv = G * ((Tss - T_amb) * dt_s + (state.T_K - Tss) * tau * (-np.expm1(-dt_s / tau)))
                 res = joule - mc * (new.T_K - state.T_K) - conv
             else:
-                T1, x1, J1, conv, lat = _enthalpy_substeps(th, kin, state.T_K, state.xi, cur, dt_s, n_sub)
-                res = joule - mc * (new.T_K - state.T_K) - mL * (new.xi - state.xi) - conv
-                shadow = max(shadow, float(np.max(np.abs(T1 - new.T_K))), float(np.max(np.abs(x1 - new.xi))))
+                # the kernel's own convected heat: the stress shift of the transformation
+                # temperatures (docs/model.md §3.2) reads the finger inside the step, which a
+                # thermal-only re-run cannot replay
+                res = joule - mc * (new.T_K - state.T_K) - mL * (new.xi - state.xi) - conv_kernel
+                if not shifted:  # without it the thermal sub-steps re-run alone must agree
+                    T1, x1, J1, conv, lat = _enthalpy_substeps(th, kin, state.T_K, state.xi, cur, dt_s, n_sub)
+                    shadow = max(shadow, float(np.max(np.abs(T1 - new.T_K))), float(np.max(np.abs(x1 - new.xi))),
+                                 float(np.max(np.abs(conv - conv_kernel))))
             J_tot += float(np.sum(joule))
             res_sum += float(np.sum(res))
             res_abs += float(np.sum(np.abs(res)))

@@ -98,38 +98,44 @@ DE_GENERATIONS = 30      # ... and generations
 
 # ------------------------------------------------------------------ exact hold current
 @njit
-def _thermal_next_1(th, kin, T, xi, i, h, n_sub, linear):
+def _thermal_next_1(th, kin, T, xi, i, h, n_sub, linear, F):
     """Wire temperature after one control step at constant current i (the kernel's
-    thermal sub-steps, parameter set 0)."""
+    thermal sub-steps, parameter set 0), the transformation temperatures stress-shifted by
+    the tendon force F held over the step (docs/model.md §3.2; the kernel updates F each
+    sub-step, so with a shift this is the regulation's estimate, and every candidate is then
+    simulated exactly)."""
+    sA = kin.dTA_dF[0] * F
+    sM = kin.dTM_dF[0] * F
     for _ in range(n_sub):
         if linear:
             T1 = thermal.closed_form_1(th, 0, T, i, h)
-            x1 = kn.update_xi_1(xi, T1, kin.As[0], kin.Af[0], kin.Ms[0], kin.Mf[0])
+            As, Af, Ms, Mf = thermal.shifted_1(kin, 0, sA, sM)
+            x1 = kn.update_xi_1(xi, T1, As, Af, Ms, Mf)
         else:
-            T1, x1, _, _, _ = thermal.enthalpy_step_1(th, kin, 0, T, xi, i, h)
+            T1, x1, _, _, _ = thermal.enthalpy_step_1(th, kin, 0, T, xi, i, h, sA, sM)
         T = T1
         xi = x1
     return T
 
 
 @njit
-def _hold_currents(th, kin, T, xi, target, I_max, h, n_sub, linear, out):
+def _hold_currents(th, kin, T, xi, F, target, I_max, h, n_sub, linear, out):
     """Per candidate: the smallest current in [0, I_max] whose step ends at T >= target."""
     for e in range(T.shape[0]):
         if not np.isfinite(target[e]):
             out[e] = 0.0
             continue
-        if _thermal_next_1(th, kin, T[e], xi[e], 0.0, h, n_sub, linear) >= target[e]:
+        if _thermal_next_1(th, kin, T[e], xi[e], 0.0, h, n_sub, linear, F[e]) >= target[e]:
             out[e] = 0.0
             continue
-        if _thermal_next_1(th, kin, T[e], xi[e], I_max, h, n_sub, linear) <= target[e]:
+        if _thermal_next_1(th, kin, T[e], xi[e], I_max, h, n_sub, linear, F[e]) <= target[e]:
             out[e] = I_max
             continue
         a = 0.0
         b = I_max * I_max
         for _ in range(50):
             m = 0.5 * (a + b)
-            if _thermal_next_1(th, kin, T[e], xi[e], math.sqrt(m), h, n_sub, linear) < target[e]:
+            if _thermal_next_1(th, kin, T[e], xi[e], math.sqrt(m), h, n_sub, linear, F[e]) < target[e]:
                 a = m
             else:
                 b = m
@@ -212,7 +218,8 @@ def rollout(task: tk.Task, state0: S.State, t_on_s, T_hold_K, level=0.0, t_level
         after = t0 >= t_end[ids] - 1e-9
         Tc = T_close[ids]
         target = np.where((book.phase == tk.CLOSING) & np.isfinite(Tc), Tc, T_hold[ids])
-        hc = _hold_currents(model.thermal, model.kinetics, st.T_K, st.xi, np.where(after, target, np.nan),
+        F_now = S.tendon(S.fg.tendon_excursion(S.fg.theta_from_q(st.q), model.finger), st.xi, model)[0]
+        hc = _hold_currents(model.thermal, model.kinetics, st.T_K, st.xi, F_now, np.where(after, target, np.nan),
                             I_max, h_sub, n_sub, model.linear_thermal, hold_cur[:ids.size])
         grip = tk.grip_command(book.phase)
         cur = np.where(grip, np.where(after, hc, heat), 0.0)

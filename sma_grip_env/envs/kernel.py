@@ -128,7 +128,7 @@ def _env_step_one(e, P, Pe, X, XI, obs, fm, fo, tkk):
     T0 = x[X_T]
     ex_prev = _excursion(x, fm.r)
     thr, kinr = _param_row(Pe, e if Pe.shape[0] > 1 else 0)
-    T1, xi1, y, joule = S.step_env_1(T0, x[X_XI], x[X_Q:X_Q + ny].copy(), cur, tkk.dt_s, n_sub, 0, thr, kinr, fm, fo,
+    T1, xi1, y, joule, _ = S.step_env_1(T0, x[X_XI], x[X_Q:X_Q + ny].copy(), cur, tkk.dt_s, n_sub, 0, thr, kinr, fm, fo,
                                      dynamic, method, coriolis, relax, linear)
     x[X_T] = T1
     x[X_XI] = xi1

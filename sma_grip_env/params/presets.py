@@ -241,9 +241,11 @@ DEFAULT_SOURCES: dict[str, Source] = {**UNCALIBRATED_SOURCES}
 DEFAULT_SOURCES.update({
     "thermal.c_J_kgK": T(_FIT, "fitted", "range 450-840 J/kgK: Dulong-Petit 6R/M = 468, calorimetry ~450-550, "
                          "Dynalloy/thesis 836.8 the upper end; 1.7 A for 3 s cannot transform the wire with 836.8"),
-    "thermal.convection_scale": T(_FIT, "fitted", "range 0.3-1.5 x Churchill-Chu of the straight wire (0.33: "
-                                  "Churchill-Chu at the coil's outer diameter, the coil cooling as one cylinder): h "
-                                  "about 16-18 W/m2K at 50-100 K above ambient"),
+    "thermal.convection_scale": T(_FIT, "fitted", "range 0.3-1.5 x Churchill-Chu of the straight wire (0.3: "
+                                  "Churchill-Chu at the coil's outer diameter on the wire's area, the most "
+                                  "pessimistic estimate): h about 16-18 W/m2K at 50-100 K above ambient; below a "
+                                  "still-air coil's 0.55-0.9, likely standing in for the unfitted latent heat "
+                                  "(docs/validation.md §1.2)"),
     "finger.E_Pa": T(_FIT, "fitted", "range 25-80 MPa: the relaxed (long-time) modulus of the SLS flexures; the "
                      "data-sheet flexural modulus 78.7 MPa (a ~1 min test) is the upper end"),
     "finger.relax_stiffness_ratio": T(_FIT, "fitted", "range 0.5-100 (log): Maxwell-branch stiffness / relaxed "
