@@ -142,7 +142,9 @@ def test_optimal_is_never_slower_and_never_overheats(default_runs):
         assert sum(opt_ct) <= sum(ct) + 1e-9, (name, opt_ct, ct)
         for k, (a, b) in enumerate(zip(opt_ct, ct)):
             assert a <= b + 1e-9, (name, k, a, b)
-    assert compared >= 4
+    # thermostat, thermostat-tuned, pwm-tuned (onoff-tuned too in 120 s episodes; on the
+    # refitted default its three slow cycles take ~102 s, docs/controllers.md)
+    assert compared >= 3
 
 
 def test_optimal_replays_its_plan_exactly(default_runs):

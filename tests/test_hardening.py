@@ -85,7 +85,7 @@ def test_reward_weights_out_of_range_are_refused(reward):
 
 
 def test_largest_reward_weights_give_finite_rewards():
-    big = {k: 1e6 for k in L.REWARD if k != "shaping_gamma"}
+    big = {k: 1e6 for k in L.REWARD if k != "shaping_gamma"} | {"shaping_gamma": 1.0}  # shaping needs its gamma
     env = SMAGripEnv(reward=big, T_max_C=100.0, T_damage_C=110.0, max_episode_s=5.0, I_max_A=L.CURRENT_LIMIT_A)
     env.reset(seed=0)
     for _ in range(250):
@@ -155,8 +155,8 @@ def test_numpy_scalars_are_numbers():
     ({"finger": {"relax_flow_angle_rad": [0.0185]}}, "finger.relax_flow_angle_rad"),
     ({"finger": {"g_m_s2": 1.0e+6}}, "finger.g_m_s2"), ({"force": {"k_N_m": 1.0e+10}}, "force.k_N_m"),
     ({"sources": 5}, "sources"), ({"thermal": {"R_ohm": [3.8]}}, "thermal.R_ohm"),
-    ({"finger": {"E_Pa": 1e6}}, "finger.E_Pa"),            # in range, but no static equilibrium: says so
-    ({"coil": {"n_loops": 2.0}}, "coil.n_loops"),
+    # in range, but no static equilibrium (without the contact stops the finger folds): says so
+    ({"finger": {"E_Pa": 1e6, "contact_stiffness_Nm_per_rad": 0.0}}, "finger.E_Pa"),
 ])
 def test_yaml_overrides_fail_cleanly(tmp_path, ov, key):
     path = tmp_path / "bad.yaml"
@@ -168,9 +168,22 @@ def test_yaml_overrides_fail_cleanly(tmp_path, ov, key):
     assert not (tmp_path / "o.csv").exists()
 
 
+def test_env_refuses_a_coil_that_cannot_make_its_task(tmp_path):
+    """Two loops: the tendon's compliance lets the model find an equilibrium (simulate runs it),
+    but the env's task cannot be built on it, and says which override is to blame."""
+    path = tmp_path / "bad.yaml"
+    path.write_text(yaml.safe_dump({"base": "default", "coil": {"n_loops": 2.0}}))
+    with pytest.raises(ParameterError, match=re.escape("coil.n_loops")):
+        gym.make(ENV, preset=str(path))
+
+
 def test_no_static_equilibrium_message():
     with pytest.raises(ParameterError, match="no static equilibrium"):
-        S.build_model(override(DEFAULT, {"finger": {"E_Pa": 1e6}}).params)
+        S.build_model(override(DEFAULT, {"finger": {"E_Pa": 1e6, "contact_stiffness_Nm_per_rad": 0.0}}).params)
+    # with the contact stops (docs/model.md §2.10) the same soft finger rests on them instead
+    m = S.build_model(override(DEFAULT, {"finger": {"E_Pa": 1e6}}).params)
+    theta = S.equilibrium_theta(1.0, m)
+    assert np.all(theta > m.finger.theta_c) and np.all(theta < m.finger.theta_c + np.radians(10))
 
 
 # ------------------------------------------------------------------ 7. one time limit

@@ -48,7 +48,15 @@ SETTINGS = dict(derandomize=True, database=None, deadline=None, print_blob=True,
 
 # ------------------------------------------------------------------ the property
 def has_contact_model(finger) -> bool:
-    return any(f.name.startswith("contact") for f in dataclasses.fields(finger))
+    """The finger has joint stops (docs/model.md §2.10): a positive contact stiffness."""
+    return getattr(finger, "contact_stiffness_Nm_per_rad", 0.0) > 0.0
+
+
+#: How far a joint may press into its stop: the stop is a stiff penalty, not a constraint. At
+#: the default's 10 N m/rad the largest static tendon torque (~0.2 N m) presses 1.4 deg in;
+#: this allows 3x that for impacts, plus the smooth onset.
+def contact_allowance_rad(finger) -> float:
+    return 3 * 0.2 / finger.contact_stiffness_Nm_per_rad + finger.contact_smoothing_rad
 
 
 def run_physical(env: SMAGripEnv, actions: np.ndarray) -> None:
@@ -68,7 +76,7 @@ def run_physical(env: SMAGripEnv, actions: np.ndarray) -> None:
         finger = env.task.preset.params.finger
         if has_contact_model(finger):  # issue 12: joint contact
             theta = np.diff(np.concatenate([[0.0], s.q[0]]))
-            assert np.all(theta <= np.asarray(finger.contact_angle_rad) + 1e-6), (k, theta)
+            assert np.all(theta <= np.asarray(finger.contact_angle_rad) + contact_allowance_rad(finger)), (k, theta)
         if te or tr:
             env.reset()
 

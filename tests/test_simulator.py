@@ -174,7 +174,7 @@ def test_theta_after_holding_elastic_equals_equilibrium_and_hysteretic_creeps():
     """The task's stroke reference (envs/task.py compile_task): with elastic flexures holding
     xi = 1 for 5 s ends at the static equilibrium; the calibrated Eyring flexures creep toward
     it only slowly — monotone in the holding time and still short of it after 30 s
-    (77 % / 80 % of the equilibrium stroke at 5 s / 30 s, docs/validation.md §5)."""
+    (80.4 % / 84.5 % of the equilibrium stroke at 5 s / 30 s, docs/validation.md §5)."""
     from sma_grip_env.params import UNCALIBRATED
 
     m = S.build_model(UNCALIBRATED.params, "full")
@@ -183,7 +183,7 @@ def test_theta_after_holding_elastic_equals_equilibrium_and_hysteretic_creeps():
     ex = lambda th: float(S.fg.tendon_excursion(th, m.finger))  # noqa: E731
     e0, e_eq = ex(S.equilibrium_theta(0.0, m)), ex(S.equilibrium_theta(1.0, m))
     f = [(ex(S.theta_after_holding(1.0, t, m)) - e0) / (e_eq - e0) for t in (1.0, 5.0, 30.0)]
-    assert f[0] < f[1] < f[2] < 0.85
-    assert 0.74 < f[1] < 0.80 and 0.77 < f[2] < 0.83
+    assert f[0] < f[1] < f[2] < 0.88
+    assert 0.78 < f[1] < 0.83 and 0.82 < f[2] < 0.87
     with pytest.raises(Exception, match="duration"):
         S.theta_after_holding(1.0, -1.0, m)

@@ -115,10 +115,11 @@ def test_enthalpy_step_with_latent_heat_matches_independent_reference():
 
 def _default_cycle():
     """Default preset (hysteretic kinetics, R(xi), Churchill-Chu h, radiation, latent heat):
-    2 A for 5 s in 10 ms steps, then 40 s of cooling in 50 ms steps. Yields each step."""
+    2 A for 5 s in 10 ms steps, then 80 s of cooling in 50 ms steps (the calibrated coil cools
+    slowly: h ~ 17 W/m^2K). Yields each step."""
     th, kin = DEFAULT.params.thermal, DEFAULT.params.kinetics
     T, xi = np.array(T_AMB), np.array(0.0)
-    for k in range(500 + 800):
+    for k in range(500 + 1600):
         i, dt = (2.0, 0.01) if k < 500 else (0.0, 0.05)
         T0, xi0 = T, xi
         T, xi, e = thermal.step_enthalpy(T, xi, i, dt, COIL, th, kin)

@@ -235,9 +235,11 @@ def _drive(T, xi, Y, currents, dt, n_sub, th, kin, fm, fo, dynamic, method, cori
     oY[0] = Y[0]
     cur = np.empty(1)
     joule = np.empty(1)
+    conv = np.empty(1)
     for k in range(n):
         cur[0] = currents[k]
-        S._step_kernel(T, xi, Y, cur, dt, n_sub, th, kin, fm, fo, dynamic, method, coriolis, relax, linear, joule)
+        S._step_kernel(T, xi, Y, cur, dt, n_sub, th, kin, fm, fo, dynamic, method, coriolis, relax, linear, joule,
+                       conv)
         oT[k + 1] = T[0]
         ox[k + 1] = xi[0]
         oY[k + 1] = Y[0]

@@ -24,9 +24,10 @@ from .thermostat import ThermostatController
 # tuning.py and docs/controllers.md), re-run on the refitted default of the fidelity pass
 # (tendon compliance, contact, stress-shifted transformation; the coil cools slowly).
 # on/off: no setting of the 928 tried (0.75-2.5 A, 0.5-12 s) completes the three cycles
-# without overheating: an on-time that closes the cold first cycle overheats the warm later
-# ones, a lower current closes so slowly (~31 s cycles) that the 120 s episode ends first.
-# The setting below is the previous default's winner, kept as the open-loop example.
+# within the search's 90 s episodes without overheating: an on-time that closes the cold
+# first cycle overheats the warm later ones, and a lower current closes so slowly (~34 s
+# cycles) that three take ~102 s. The setting below (the first-pass default's winner) does
+# complete them in the env's 120 s episodes (34.13 s per cycle, docs/controllers.md).
 ONOFF_TUNED = {"current_A": 1.25, "on_time_s": 4.97}
 # PWM: 267 settings; no current while holding (the hysteretic flexures hold the finger).
 PWM_TUNED = {"frequency_Hz": 25.0, "duty_close": 0.3, "duty_hold": 0.0}
