@@ -15,16 +15,16 @@ ours.
 With stress-shifted transformation temperatures (docs/model.md §3.2: As, Af shifted by
 kappa_A F, Ms, Mf by kappa_M F, F the tendon force) the kinetics are driven by
 u = T - kappa F, which need not be monotone in a segment, so xi joins the integrated
-state: on an active branch (heating: xi on xi_h(u) and u rising, kappa = kappa_A; cooling:
-on xi_c(u) and u falling, kappa = kappa_M) xi' = sigma u' with sigma the branch's slope,
-u' = T' - kappa (dF/dexc exc' + dF/dxi xi'), and the heat balance
-m c T' + m L_h xi' = P - G (T - T_amb); the two are linear in (T', xi'):
+state, relaxing toward the play operator on the shifted curves with a time constant of
+10 us:
 
-    xi' = sigma (a / (m c) - kappa dF/dexc exc') / (1 + sigma kappa dF/dxi + sigma m L_h / (m c)),
-    a = P - G (T - T_amb),
+    xi' = (clip(xi, xi_h(T; shifted), xi_c(T; shifted)) - xi) / tau,   tau = 1e-5 s
 
-and xi' = 0 inside the loop. The force is evaluated at the current state, not frozen over
-a sub-step as in the fixed-step simulator.
+with the heat balance m c T' + m L_h xi' = P - G (T - T_amb). The right-hand side is
+continuous (a first version switched xi' on and off at the branches, and LSODA's steps
+collapsed under PWM); the lag tau xi' is below 1e-5 in xi at these transformation rates.
+The force is evaluated at the current state, not frozen over a sub-step as in the
+fixed-step simulator.
 """
 
 from __future__ import annotations
@@ -52,7 +52,7 @@ def _rhs(t, z, i, xi_seg, th, kin, fm, fo, coriolis, relax):
     return out
 
 
-BRANCH_TOL = 1e-9  # xi within this of a major curve is on it
+KINETICS_TAU_S = 1e-5  # relaxation time of the reference's kinetics toward the play operator, s
 
 
 @njit
@@ -62,22 +62,15 @@ def _rhs_shift(t, z, i, th, kin, fm, fo, coriolis, relax):
     y = z[2:]
     r = fm.r
     exc = r[0] * y[0] + r[1] * (y[1] - y[0]) + r[2] * (y[2] - y[1])
-    exc_dot = r[0] * y[3] + r[1] * (y[4] - y[3]) + r[2] * (y[5] - y[4])
-    F, dF_dexc, dF_dxi, _ = S.tendon_1(exc, xi, fo)
+    F = S.tendon_1(exc, xi, fo)[0]
     kA, kM = kin.dTA_dF[0], kin.dTM_dF[0]
     As, Af, Ms, Mf = thermal.shifted_1(kin, 0, kA * F, kM * F)
     mc, mL = th.mc[0], th.mL[0]
     a = i * i * thermal.resistance_1(th, 0, xi) - thermal.conductance_1(th, 0, T) * (T - th.T_amb[0])
-    # u = T - kappa F on each branch; its rate without the xi' term
-    drive_A = a / mc - kA * dF_dexc * exc_dot
-    drive_M = a / mc - kM * dF_dexc * exc_dot
-    xi_dot = 0.0
-    if drive_A > 0.0 and xi <= kn.cosine_curve_1(T, As, Af) + BRANCH_TOL:
-        sg = kn.cosine_slope_1(T, As, Af)
-        xi_dot = sg * drive_A / (1.0 + sg * kA * dF_dxi + sg * mL / mc)
-    elif drive_M < 0.0 and xi >= kn.cosine_curve_1(T, Mf, Ms) - BRANCH_TOL:
-        sg = kn.cosine_slope_1(T, Mf, Ms)
-        xi_dot = sg * drive_M / (1.0 + sg * kM * dF_dxi + sg * mL / mc)
+    # the play operator as a fast relaxation toward it (continuous in the state, so LSODA's
+    # steps do not collapse at the branch switches): xi' = (clip(xi, xi_h, xi_c) - xi) / tau
+    target = min(max(xi, kn.cosine_curve_1(T, As, Af)), kn.cosine_curve_1(T, Mf, Ms))
+    xi_dot = (target - xi) / KINETICS_TAU_S
     out = np.empty(z.shape[0])
     out[0] = (a - mL * xi_dot) / mc
     out[1] = xi_dot
