@@ -56,6 +56,7 @@ DTS_S = (1e-3, 5e-3, 10e-3, 20e-3, 50e-3)
 QUICK_DTS_S = (1e-3, 20e-3, 50e-3)
 REF_DT_S = 1e-3          # reference output grid (every dt of the benchmark is a multiple)
 REF_RTOL, REF_ATOL = 1e-11, 1e-11   # rtol tighter than the reference mode's default (1e-9): see docs
+REF_RTOL_SHIFTED = 1e-10            # with the stress shift (its relaxed kinetics), see reference_run
 # (atol 1e-13 made LSODA stall on the default preset where the cooling curve meets a partial
 # austenite fraction mid-band: the apparent heat capacity jumps there, see docs/benchmarks.md)
 
@@ -363,6 +364,10 @@ def reference_run(preset: Preset, bp: BenchProfile, dt_eval_s: float = REF_DT_S,
     model = S.build_model(preset.params, "full")
     n = int(math.floor(bp.duration_s / dt_eval_s + 1e-9))
     times = np.arange(n + 1) * dt_eval_s
+    if np.any(model.kinetics.dTM_dF > 0) or np.any(model.kinetics.dTA_dF > 0):
+        # the stress-shifted reference relaxes xi with tau = 10 us (reference.py): at rtol 1e-11
+        # LSODA returns a non-finite state on the 2 A x 8 s profile; 1e-10 is the tightest that holds
+        rtol = max(rtol, REF_RTOL_SHIFTED)
     states = simulate_reference(S.initial_state(model), bp.profile.segments(times[-1]), times, model,
                                 rtol=rtol, atol=atol)
     T = np.array([float(s.T_K) for s in states])
