@@ -31,7 +31,7 @@ from ..physics import finger as fg
 from ..physics import thermal
 from ..physics._jit import njit, njit_inline, njit_parallel, prange
 from . import task as tk
-from .observation import N_OBS, observe_1
+from .observation import N_OBS, force_1, observe_1
 
 # ------------------------------------------------------------------ packed layouts
 # per-env float row: state (T, xi, q, q', theta_v), the book's float fields, the action,
@@ -153,7 +153,7 @@ def _env_step_one(e, P, Pe, X, XI, obs, fm, fo, tkk):
     o[tk.O_CURRENT] = cur
     o[tk.O_TEMPERATURE_C] = T1 - KELVIN_OFFSET
     observe_1(T1, xi1, x[X_Q], x[X_Q + 1], x[X_Q + 2], x[X_QD], x[X_QD + 1], x[X_QD + 2], bi[tk.I_PHASE],
-              x[X_BOOK + tk.B_T_PHASE], tkk, fm, fo, obs[e])
+              x[X_BOOK + tk.B_T_PHASE], tkk, fm, F, obs[e])
     return status
 
 
@@ -215,7 +215,8 @@ def env_observe(P, Pe, X, XI, idx, obs):
     for e in idx:
         x = X[e]
         observe_1(x[X_T], x[X_XI], x[X_Q], x[X_Q + 1], x[X_Q + 2], x[X_QD], x[X_QD + 1], x[X_QD + 2],
-                  XI[e, tk.I_PHASE], x[X_BOOK + tk.B_T_PHASE], tkk, fm, fo, obs[e])
+                  XI[e, tk.I_PHASE], x[X_BOOK + tk.B_T_PHASE], tkk, fm,
+                  force_1(x[X_XI], x[X_Q], x[X_Q + 1], x[X_Q + 2], fm, fo), obs[e])
 
 
 class Buffers(NamedTuple):

@@ -52,13 +52,20 @@ def _put(out, j, v):
 
 
 @njit
-def observe_1(T, xi, q0, q1, q2, v0, v1, v2, phase, t_phase, tkk, fm, fo, out):
+def force_1(xi, q0, q1, q2, fm, fo):
+    """The tendon force of a finger state (the compliant law of :func:`system.tendon_1`)."""
+    return S.tendon_1(fm.r[0] * q0 + fm.r[1] * (q1 - q0) + fm.r[2] * (q2 - q1), xi, fo)[0]
+
+
+@njit
+def observe_1(T, xi, q0, q1, q2, v0, v1, v2, phase, t_phase, tkk, fm, F, out):
     """One env's observation (float32, clipped to the bounds) into ``out``; q, v are the
-    absolute link angles and velocities after the step, phase and t_phase the book's."""
+    absolute link angles and velocities after the step, phase and t_phase the book's, F the
+    tendon force there (:func:`force_1`; the env step has it already: the compliant law is a
+    solve, not done twice)."""
     th1 = q1 - q0
     th2 = q2 - q1
     ex = fm.r[0] * q0 + fm.r[1] * th1 + fm.r[2] * th2
-    F = S.tendon_1(ex, xi, fo)[0]
     _put(out, 0, T - KELVIN_OFFSET)
     _put(out, 1, xi)
     _put(out, 2, q0)
@@ -78,7 +85,7 @@ def observe_1(T, xi, q0, q1, q2, v0, v1, v2, phase, t_phase, tkk, fm, fo, out):
 def _observe_many(T, xi, q, qd, phase, t_phase, tkk, fm, fo, out):
     for e in range(T.shape[0]):
         observe_1(T[e], xi[e], q[e, 0], q[e, 1], q[e, 2], qd[e, 0], qd[e, 1], qd[e, 2], phase[e], t_phase[e],
-                  tkk, fm, fo, out[e])
+                  tkk, fm, force_1(xi[e], q[e, 0], q[e, 1], q[e, 2], fm, fo), out[e])
 
 
 def observe(state: S.State, book: tk.Book, task: tk.Task) -> np.ndarray:
