@@ -19,7 +19,7 @@ import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 import yaml
@@ -221,31 +221,19 @@ def parse_args(argv=None) -> Args:
     return Args(**vars(p.parse_args(argv)))
 
 
-def evaluate_policy_cycles(model, vecnorm, env_kwargs: dict, n_episodes: int, seed: int, randomize: bool) -> dict[str, float]:
-    """Run n_episodes in parallel with the deterministic policy; cycle-time statistics."""
-    from sma_grip_env.envs.vector_env import SMAGripVectorEnv
+def evaluate_policy(model, vecnorm, env_kwargs: dict, n_episodes: int, seed: int, randomize: bool) -> dict[str, Any]:
+    """The deterministic policy over ``n_episodes`` episodes (seeds ``seed``...; one vector env),
+    summarized by :func:`sma_grip_env.evaluation.summarize_episodes` — the numbers and the notion
+    of success of ``sma-grip evaluate``."""
+    from sma_grip_env import evaluation as ev
+    from sma_grip_env.controllers.ppo import PolicyController
 
-    venv = SMAGripVectorEnv(num_envs=n_episodes, **env_kwargs)
-    obs, _ = venv.reset(seed=seed, options={"randomize": randomize})
-    done = np.zeros(n_episodes, dtype=bool)
-    cycle_times: list[float] = []
-    overheated = np.zeros(n_episodes, dtype=bool)
-    cycles = np.zeros(n_episodes, dtype=int)
-    while not done.all():
-        o = vecnorm.normalize_obs(obs) if vecnorm is not None else obs
-        action, _ = model.predict(o, deterministic=True)
-        obs, _, term, trunc, info = venv.step(action)
-        live = ~done
-        overheated |= live & (info["cost"] > 0)
-        if "cycle" in info:
-            for i in np.nonzero(info["_cycle"] & live)[0]:
-                cycle_times.append(float(info["cycle"]["cycle_time_s"][i]))
-                cycles[i] += 1
-        done |= term | trunc
-    n_cycles = venv.config.n_cycles
-    return {"cycle_time_s_mean": float(np.mean(cycle_times)) if cycle_times else float("nan"),
-            "overheat_episodes": int(overheated.sum()), "success_rate": float(np.mean(cycles >= n_cycles)),
-            "cycles": int(len(cycle_times))}
+    kw = dict(env_kwargs) if randomize else {**env_kwargs, "randomization": False}
+    run = ev.run_episodes(PolicyController(model, vecnorm), episodes=n_episodes, seed=seed, env_kwargs=kw,
+                          batch=None, record_trace=False)
+    s = ev.summarize_episodes(run.episodes, run.task)
+    return {"cycle_time_s_mean": s["cycle_time_s_mean"], "overheat_episodes": s["overheat_episodes"],
+            "success_rate": s["success_rate"], "cycles": s["cycles"], "episodes": s["episodes"]}
 
 
 def behaviour_clone(model, vecnorm, controller: str, env_kwargs: dict, n_episodes: int, epochs: int, seed: int,
@@ -301,8 +289,12 @@ def set_actor_trainable(model, trainable: bool) -> None:
             p.requires_grad_(trainable)
 
 
-def main(argv=None) -> int:
-    args = parse_args(argv)
+def train(args: Args, report: Callable[[dict[str, Any]], None] | None = None) -> dict[str, Any]:
+    """Train one run (``args``); the library entry point behind :func:`main` (and the Ray Tune
+    trainable of ``agents/sweep.py``). ``report`` is called with every periodic evaluation row
+    (timesteps, wall_s, cycle_time_s_mean, overheat_episodes, success_rate, cycles, episodes).
+    Returns ``{"run_dir", "best", "last", "history", "wall_time_s"}`` (best: the selected
+    checkpoint's evaluation row, or None if no evaluation completed an episode)."""
     import torch
     from stable_baselines3 import PPO
     from stable_baselines3.common.callbacks import BaseCallback, CallbackList, CheckpointCallback
@@ -352,13 +344,13 @@ def main(argv=None) -> int:
 
         def evaluate(self) -> None:
             vn = env if cfg.normalize else None
-            r = evaluate_policy_cycles(self.model, vn, env_kwargs, args.eval_episodes, 10_000 + args.seed,
-                                       args.randomize)
+            r = evaluate_policy(self.model, vn, env_kwargs, args.eval_episodes, 10_000 + args.seed,
+                                args.randomize)
             r = {"timesteps": self.num_timesteps, "wall_s": round(time.time() - t_start, 1), **r}
             history.append(r)
             key = (r["overheat_episodes"], -r["success_rate"], r["cycle_time_s_mean"])
-            if r["success_rate"] > 0 and (self.best is None or key < self.best):
-                self.best = key
+            if r["cycles"] > 0 and (self.best is None or key < self.best[0]):
+                self.best = (key, r)
                 self.model.save(out / "best_model.zip")
                 if cfg.normalize:
                     env.save(str(out / "best_vecnormalize.pkl"))
@@ -366,6 +358,8 @@ def main(argv=None) -> int:
                 w = csv.DictWriter(fh, fieldnames=list(history[0]))
                 w.writeheader()
                 w.writerows(history)
+            if report is not None:
+                report(dict(r))
 
     evaluator = PeriodicEval()
     callbacks = CallbackList([evaluator, CheckpointCallback(max(args.checkpoint_every // cfg.n_envs, 1),
@@ -396,9 +390,16 @@ def main(argv=None) -> int:
     resolved["wall_time_s"] = round(train_s, 1)
     (out / "config.yaml").write_text(yaml.safe_dump(resolved, sort_keys=False))
     plot_learning_curve(history, out / "learning_curve.png")
-    print(f"trained {total} steps in {train_s:.0f} s -> {out}")
-    if history:
-        print("last evaluation:", history[-1])
+    best = evaluator.best[1] if evaluator.best else None
+    return {"run_dir": str(out), "best": best, "last": history[-1] if history else None, "history": history,
+            "wall_time_s": round(train_s, 1), "total_timesteps": total}
+
+
+def main(argv=None) -> int:
+    res = train(parse_args(argv))
+    print(f"trained {res['total_timesteps']} steps in {res['wall_time_s']:.0f} s -> {res['run_dir']}")
+    print("best evaluation:", res["best"])
+    print("last evaluation:", res["last"])
     return 0
 
 

@@ -476,15 +476,17 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     if args.policy is not None and not args.policy.exists():
         raise CLIError(f"--policy {str(args.policy)!r} does not exist")
     controllers = {n: make_controller(n, policy=args.policy) for n in names}  # load policies before running
+    env_of = {n: env_kwargs for n in names}
     if "ppo" in controllers:
-        for diff in controllers["ppo"].env_mismatch(env_kwargs):
+        env_of["ppo"] = {**env_kwargs, **controllers["ppo"].interface_kwargs()}   # its decision interval, inputs
+        for diff in controllers["ppo"].env_mismatch(env_of["ppo"]):
             print(f"{PROG}: warning: the policy was trained on another task ({diff})", file=sys.stderr)
 
     runs, summaries = [], {}
     for n, ctrl in controllers.items():
         bar = _progress(args.episodes, n, args.no_progress)
         try:
-            run = ev.run_episodes(ctrl, episodes=args.episodes, seed=args.seed, env_kwargs=env_kwargs,
+            run = ev.run_episodes(ctrl, episodes=args.episodes, seed=args.seed, env_kwargs=env_of[n],
                                   batch=args.batch, progress=bar, name=n)
         finally:
             bar.close()

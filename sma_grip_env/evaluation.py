@@ -28,7 +28,7 @@ Summary schema (one dict per controller; the JSON maps controller name -> this d
 
 plus context: ``controller`` (class and settings), ``preset``, ``randomize``, ``seed``,
 ``n_cycles``, ``incomplete_episodes`` (fewer than n_cycles cycles: truncated or damaged),
-``held_fraction_min``, and, for the optimal controller, ``cycle_time_bound_s_mean`` (the
+``held_fraction_min``, ``action_repeat`` (only when not 1), and, for the optimal controller, ``cycle_time_bound_s_mean`` (the
 planned lower bound). Means over no data are ``None`` in JSON (NaN in Python); the std is
 the population std (ddof = 0).
 """
@@ -119,7 +119,7 @@ def run_episodes(controller, *, episodes: int, seed: int = 0, env_kwargs: dict[s
         n = min(batch, episodes - start)
         venv = SMAGripVectorEnv(num_envs=n, **env_kwargs)
         base_task = venv.base_task
-        dt = venv.config.dt_s
+        dt = venv.config.decision_s   # simulated time per env step (action_repeat * dt_s)
         max_steps = int(math.ceil(venv.config.max_episode_s / dt)) + 1
         controller.reset(venv)
         obs, _ = venv.reset(seed=seeds[start:start + n])
@@ -237,6 +237,8 @@ def summarize(run: EvalRun) -> dict[str, Any]:
         "n_cycles": int(run.task.config.n_cycles),
         "T_max_C": float(run.task.T_max_K - KELVIN_OFFSET),
     })
+    if run.task.config.action_repeat != 1:
+        out["action_repeat"] = int(run.task.config.action_repeat)
     out.update({k: v for k, v in run.extra.items() if k != "plans"})
     return out
 

@@ -32,7 +32,7 @@ from typing import Any
 import numpy as np
 
 from ..envs import task as tk
-from ..envs.observation import OBS_NAMES
+from ..envs.observation import N_OBS_MARKOV, OBS_NAMES
 
 # observation indices (OBS_TABLE)
 OBS_T_C = OBS_NAMES.index("temperature_C")
@@ -129,7 +129,7 @@ class Controller:
         self.handle = EnvHandle(env_or_task, n_envs)
         self.n_envs = self.handle.n_envs
         self.task = self.handle.base_task
-        self.dt = float(self.task.config.dt_s)
+        self.dt = float(self.task.config.decision_s)   # simulated time per act() (action_repeat * dt_s)
         self.I_max = float(self.task.config.I_max_A)
         self.t_cycle = np.full(self.n_envs, -self.dt)   # s since the grip command, at the start of the step
         self._on_reset()
@@ -141,9 +141,9 @@ class Controller:
         o = np.asarray(obs, dtype=float)
         single = o.ndim == 1
         o = o.reshape(-1, o.shape[-1]) if o.ndim else o.reshape(1, -1)
-        if o.shape != (self.n_envs, N_OBS):
-            raise ValueError(f"{self.name}: expected obs of shape ({N_OBS},) or ({self.n_envs}, {N_OBS}), "
-                             f"got {np.shape(obs)}")
+        if o.shape not in ((self.n_envs, N_OBS), (self.n_envs, N_OBS_MARKOV)):
+            raise ValueError(f"{self.name}: expected obs of shape ({N_OBS},) or ({self.n_envs}, {N_OBS}) "
+                             f"(or {N_OBS_MARKOV} columns with markov_observation), got {np.shape(obs)}")
         grip = o[:, OBS_GRIP] > 0.5
         holding = o[:, OBS_HOLDING] > 0.5
         phase = np.where(~grip, OPENING, np.where(holding, HOLDING, CLOSING))

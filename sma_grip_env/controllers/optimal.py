@@ -468,6 +468,10 @@ class OptimalController(Controller):
         return {"horizon_s": self.horizon_s, "t_on_margin_s": self.t_on_margin_s}
 
     def _on_reset(self) -> None:
+        if self.task.config.action_repeat != 1:
+            raise ValueError(f"optimal: plans one current per physics step; evaluate it with action_repeat=1 "
+                             f"(got {self.task.config.action_repeat}): its bound is a lower bound for every "
+                             f"action_repeat (their schedules are among its candidates)")
         self._sched: list[np.ndarray | None] = [None] * self.n_envs
         self._step = np.zeros(self.n_envs, dtype=np.int64)
         self.plans = []

@@ -33,11 +33,13 @@ from typing import Any
 
 import numpy as np
 
+from ..envs.observation import N_OBS_MARKOV
 from .base import N_OBS, Controller
 
 MODEL_NAMES = ("best_model.zip", "model.zip", "final_model.zip")
 REPO_ROOT = Path(__file__).resolve().parents[2]   # the checkout (editable install) holding runs/
 STATS_NAMES = ("vecnormalize.pkl", "vec_normalize.pkl")
+INTERFACE_KEYS = ("action_repeat", "markov_observation")   # see PPOController.interface_kwargs
 
 
 class PolicyNotFound(ValueError):
@@ -92,13 +94,48 @@ def find_policy_files(path: str | Path) -> tuple[Path, Path | None]:
     return model, stats
 
 
-class PPOController(Controller):
+class PolicyController(Controller):
+    """Deterministic actions of an SB3 model in memory (``model.predict``), the observations
+    normalized with ``normalizer`` (a ``VecNormalize``, or None). The training script
+    evaluates its policy through this and :func:`sma_grip_env.evaluation.run_episodes`."""
+
+    name = "policy"
+
+    def __init__(self, model: Any, normalizer: Any = None) -> None:
+        super().__init__()
+        self.model = model
+        self.normalizer = normalizer
+        shape = getattr(model.observation_space, "shape", None)
+        if shape not in ((N_OBS,), (N_OBS_MARKOV,)):
+            raise ValueError(f"the policy expects observations of shape {shape}, the env gives ({N_OBS},) "
+                             f"(or ({N_OBS_MARKOV},) with markov_observation)")
+        self.n_obs = int(shape[0])
+
+    def act(self, obs) -> np.ndarray:
+        if self.handle is None:
+            raise RuntimeError(f"{self.name}: call reset(env) before act(obs)")
+        o = np.asarray(obs, dtype=np.float32)
+        single = o.ndim == 1
+        o = o.reshape(-1, o.shape[-1])
+        if o.shape[1] != self.n_obs:
+            raise ValueError(f"{self.name}: the policy takes {self.n_obs} observation values, got {o.shape[1]} "
+                             f"(markov_observation must match the training env's)")
+        if o.shape[0] != self.n_envs:
+            raise ValueError(f"{self.name}: expected {self.n_envs} observations, got {o.shape[0]}")
+        if self.normalizer is not None:
+            o = self.normalizer.normalize_obs(o)
+        action, _ = self.model.predict(o, deterministic=True)
+        a = np.clip(np.asarray(action, dtype=np.float32).reshape(self.n_envs, 1), -1.0, 1.0)
+        return a[0] if single else a
+
+
+class PPOController(PolicyController):
     """Deterministic actions of a saved SB3 policy (see the module docstring)."""
 
     name = "ppo"
 
     def __init__(self, path: str | Path, algo: str = "PPO", device: str = "cpu") -> None:
-        super().__init__()
+        Controller.__init__(self)
         import stable_baselines3 as sb3
 
         self.path = Path(path)
@@ -111,9 +148,10 @@ class PPOController(Controller):
         except Exception as exc:  # noqa: BLE001 - corrupt or foreign file: one-line user error
             raise ValueError(f"cannot load {algo} model {str(self.model_path)!r}: {exc}") from None
         shape = getattr(self.model.observation_space, "shape", None)
-        if shape != (N_OBS,):
+        if shape not in ((N_OBS,), (N_OBS_MARKOV,)):
             raise ValueError(f"policy {str(self.model_path)!r} expects observations of shape {shape}, "
-                             f"the env gives ({N_OBS},)")
+                             f"the env gives ({N_OBS},) (or ({N_OBS_MARKOV},) with markov_observation)")
+        self.n_obs = int(shape[0])
         self.normalizer = None
         if self.stats_path is not None:
             try:
@@ -136,6 +174,16 @@ class PPOController(Controller):
             except Exception:  # noqa: BLE001 - an unreadable config only loses the warning
                 self.train_env_kwargs = None
 
+    def interface_kwargs(self) -> dict[str, Any]:
+        """The env arguments that define the policy's interface, from the training config:
+        ``action_repeat`` (its decision interval) and ``markov_observation`` (its input
+        width). ``sma-grip evaluate`` evaluates the policy with them."""
+        kw = self.train_env_kwargs or {}
+        out = {k: kw[k] for k in INTERFACE_KEYS if k in kw}
+        if "markov_observation" not in out and self.n_obs == N_OBS_MARKOV:
+            out["markov_observation"] = True
+        return out
+
     def env_mismatch(self, env_kwargs: dict[str, Any]) -> list[str]:
         """Task settings (not the preset, randomization, cycle count or reward) in which the
         evaluation env differs from the training env's config.yaml."""
@@ -151,17 +199,3 @@ class PPOController(Controller):
 
     def settings(self) -> dict[str, Any]:
         return {"model": str(self.model_path), "vecnormalize": str(self.stats_path) if self.stats_path else None}
-
-    def act(self, obs) -> np.ndarray:
-        if self.handle is None:
-            raise RuntimeError(f"{self.name}: call reset(env) before act(obs)")
-        o = np.asarray(obs, dtype=np.float32)
-        single = o.ndim == 1
-        o = o.reshape(-1, N_OBS)
-        if o.shape[0] != self.n_envs:
-            raise ValueError(f"{self.name}: expected {self.n_envs} observations, got {o.shape[0]}")
-        if self.normalizer is not None:
-            o = self.normalizer.normalize_obs(o)
-        action, _ = self.model.predict(o, deterministic=True)
-        a = np.clip(np.asarray(action, dtype=np.float32).reshape(self.n_envs, 1), -1.0, 1.0)
-        return a[0] if single else a

@@ -12,7 +12,7 @@ from .. import system as S
 from ..params import KELVIN_OFFSET
 from . import kernel as K
 from . import task as tk
-from .observation import OBS_HIGH, OBS_LOW
+from .observation import obs_bounds
 
 
 class SMAGripEnv(gym.Env):
@@ -142,11 +142,11 @@ class SMAGripEnv(gym.Env):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None")
         self.render_mode = render_mode
-        self.metadata = {**self.metadata, "render_fps": int(round(1.0 / self.config.dt_s))}
+        self.metadata = {**self.metadata, "render_fps": max(1, int(round(1.0 / self.config.decision_s)))}
         self._base_task = tk.compile_task(self.config)
         self.task = self._base_task
         self.action_space = spaces.Box(-1.0, 1.0, (1,), dtype=np.float32)
-        self.observation_space = spaces.Box(OBS_LOW, OBS_HIGH, dtype=np.float32)
+        self.observation_space = spaces.Box(*obs_bounds(self.config.markov_observation), dtype=np.float32)
         self.state: S.State | None = None   # views into the compiled step's buffers (updated in place)
         self.book: tk.Book | None = None
         self.sampled: dict[str, float] = {}
@@ -171,7 +171,7 @@ class SMAGripEnv(gym.Env):
         model = self.task.model
         T0 = None if T0_C is None else float(T0_C) + KELVIN_OFFSET
         if self._buf is None:
-            self._buf = K.new_buffers(1)
+            self._buf = K.new_buffers(1, self.config.markov_observation)
         if self._packed is None or self._packed[0] is not self.task:
             self._packed = (self.task, K.pack_shared(self.task), K.pack_env(model.thermal, model.kinetics))
         buf = self._buf

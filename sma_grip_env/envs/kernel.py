@@ -31,7 +31,7 @@ from ..physics import finger as fg
 from ..physics import thermal
 from ..physics._jit import njit, njit_inline, njit_parallel, prange
 from . import task as tk
-from .observation import N_OBS, force_1, observe_1
+from .observation import N_OBS, N_OBS_MARKOV, force_1, observe_1, observe_markov_1
 
 # ------------------------------------------------------------------ packed layouts
 # per-env float row: state (T, xi, q, q', theta_v), the book's float fields, the action,
@@ -47,8 +47,8 @@ N_X = X_OUT + len(tk.OUTPUTS)
 N_FINGER = sum(n for _, n in fg.FLAT_FIELDS)
 P_FORCE = N_FINGER                      # model, delta0, k, delta_max, grid0, dgrid, c_t
 P_TASK = P_FORCE + 7
-P_FLAGS = P_TASK + len(tk.TaskK._fields)  # n_sub, dynamic, method, coriolis, relax, linear
-P_TABLE = P_FLAGS + 6
+P_FLAGS = P_TASK + len(tk.TaskK._fields)  # n_sub, dynamic, method, coriolis, relax, linear, repeat, markov
+P_TABLE = P_FLAGS + 8
 
 # per-parameter-set row: ThermalK floats, its two modes, then KineticsK
 _TH_FLOATS = tuple(f for f in thermal.ThermalK._fields if f not in ("conv_mode", "res_mode"))
@@ -66,8 +66,9 @@ def pack_shared(task: tk.Task, dt: float | None = None) -> np.ndarray:
     parts = [fg.flatten(fm)]
     parts.append(np.array([fo.model, fo.delta0, fo.k, fo.delta_max, fo.grid0, fo.dgrid, fo.c_t], dtype=float))
     parts.append(np.array(tk.task_k(task, dt), dtype=float))
+    cfg = task.config
     parts.append(np.array([S.n_substeps(dt, m), sc.finger_dynamics, METHODS[sc.integrator], sc.coriolis, m.relax,
-                           m.linear_thermal], dtype=float))
+                           m.linear_thermal, cfg.action_repeat, cfg.markov_observation], dtype=float))
     parts.append(np.asarray(fo.table, dtype=float))
     return np.ascontiguousarray(np.concatenate(parts))
 
@@ -114,7 +115,14 @@ def _excursion(x, r):
 
 @njit_inline
 def _env_step_one(e, P, Pe, X, XI, obs, fm, fo, tkk):
-    """Env ``e`` of :func:`env_step`; returns :data:`OK` or :data:`NON_FINITE`."""
+    """Env ``e`` of :func:`env_step`; returns :data:`OK` or :data:`NON_FINITE`.
+
+    One env step is ``action_repeat`` physics steps of ``dt_s`` at the same current (fewer if
+    the episode ends inside it). Rewards and costs add up over them; the shaping is
+    potential-based at the decision level, ``shaping_gamma * phi(end) - phi(start)`` (each
+    physics step's bookkeeping pays ``shaping_gamma phi' - phi``; the ``(1 - shaping_gamma)
+    phi`` of every inner step is paid back), so the agent's discount applies once per
+    decision; a cycle that completes inside the step reports its metrics."""
     g = P_FLAGS
     n_sub = int(P[g])
     dynamic = P[g + 1] > 0.5
@@ -122,38 +130,65 @@ def _env_step_one(e, P, Pe, X, XI, obs, fm, fo, tkk):
     coriolis = P[g + 3] > 0.5
     relax = P[g + 4] > 0.5
     linear = P[g + 5] > 0.5
+    repeat = int(P[g + 6])
+    markov = P[g + 7] > 0.5
     ny = 9 if relax else 6
     x = X[e]
-    cur = tk.current_1(x[X_ACTION], tkk)
-    T0 = x[X_T]
-    ex_prev = _excursion(x, fm.r)
-    thr, kinr = _param_row(Pe, e if Pe.shape[0] > 1 else 0)
-    T1, xi1, y, joule, _ = S.step_env_1(T0, x[X_XI], x[X_Q:X_Q + ny].copy(), cur, tkk.dt_s, n_sub, 0, thr, kinr, fm, fo,
-                                     dynamic, method, coriolis, relax, linear)
-    x[X_T] = T1
-    x[X_XI] = xi1
-    for j in range(ny):
-        x[X_Q + j] = y[j]
-    if not relax:
-        x[X_THV] = y[0]
-        x[X_THV + 1] = y[1] - y[0]
-        x[X_THV + 2] = y[2] - y[1]
-    status = OK
-    for j in range(N_STATE):
-        if not math.isfinite(x[j]):
-            status = NON_FINITE
-    ex = _excursion(x, fm.r)
-    F = S.tendon_1(ex, xi1, fo)[0]
-    o = x[X_OUT:]
     bi = XI[e]
-    tk.advance_1(tkk, x[X_BOOK:X_ACTION], bi, ex_prev, T0, ex, F, T1, joule, o)
-    terminated = o[tk.O_TERMINATED] > 0.5
-    o[tk.O_TRUNCATED] = 1.0 if (not terminated and bi[tk.I_EP_STEPS] * tkk.dt_s >= tkk.max_episode_s - 1e-9) \
-        else 0.0
+    o = x[X_OUT:]
+    cur = tk.current_1(x[X_ACTION], tkk)
+    thr, kinr = _param_row(Pe, e if Pe.shape[0] > 1 else 0)
+    status = OK
+    reward = 0.0
+    payback = 0.0
+    cost = 0.0
+    cycle_done = False
+    terminated = False
+    truncated = False
+    F = 0.0
+    T1 = x[X_T]
+    xi1 = x[X_XI]
+    for k in range(repeat):
+        T0 = x[X_T]
+        ex_prev = _excursion(x, fm.r)
+        T1, xi1, y, joule, _ = S.step_env_1(T0, x[X_XI], x[X_Q:X_Q + ny].copy(), cur, tkk.dt_s, n_sub, 0, thr,
+                                            kinr, fm, fo, dynamic, method, coriolis, relax, linear)
+        x[X_T] = T1
+        x[X_XI] = xi1
+        for j in range(ny):
+            x[X_Q + j] = y[j]
+        if not relax:
+            x[X_THV] = y[0]
+            x[X_THV + 1] = y[1] - y[0]
+            x[X_THV + 2] = y[2] - y[1]
+        for j in range(N_STATE):
+            if not math.isfinite(x[j]):
+                status = NON_FINITE
+        ex = _excursion(x, fm.r)
+        F = S.tendon_1(ex, xi1, fo)[0]
+        tk.advance_1(tkk, x[X_BOOK:X_ACTION], bi, ex_prev, T0, ex, F, T1, joule, o)
+        reward += o[tk.O_REWARD]
+        cost += o[tk.O_COST]
+        cycle_done = cycle_done or o[tk.O_CYCLE_DONE] > 0.5
+        terminated = o[tk.O_TERMINATED] > 0.5
+        truncated = not terminated and bi[tk.I_EP_STEPS] * tkk.dt_s >= tkk.max_episode_s - 1e-9
+        if terminated or truncated or status != OK:
+            break
+        if k < repeat - 1 and tkk.w_shaping_gamma != 1.0:
+            # the inner step's phi is paid at gamma = 1: shaping telescopes over the decision
+            payback += (1.0 - tkk.w_shaping_gamma) * tk.potential_1(bi[tk.I_PHASE], bi[tk.I_CYCLE], ex, T1, tkk)
+    if repeat > 1:
+        x[X_BOOK + tk.B_EP_RETURN] += payback
+        o[tk.O_REWARD] = reward + payback
+        o[tk.O_COST] = cost
+        o[tk.O_CYCLE_DONE] = 1.0 if cycle_done else 0.0
+    o[tk.O_TRUNCATED] = 1.0 if truncated else 0.0
     o[tk.O_CURRENT] = cur
     o[tk.O_TEMPERATURE_C] = T1 - KELVIN_OFFSET
     observe_1(T1, xi1, x[X_Q], x[X_Q + 1], x[X_Q + 2], x[X_QD], x[X_QD + 1], x[X_QD + 2], bi[tk.I_PHASE],
               x[X_BOOK + tk.B_T_PHASE], tkk, fm, F, obs[e])
+    if markov:
+        observe_markov_1(x[X_THV], x[X_THV + 1], x[X_THV + 2], bi[tk.I_CYCLE], bi[tk.I_EP_STEPS], tkk, obs[e])
     return status
 
 
@@ -217,6 +252,9 @@ def env_observe(P, Pe, X, XI, idx, obs):
         observe_1(x[X_T], x[X_XI], x[X_Q], x[X_Q + 1], x[X_Q + 2], x[X_QD], x[X_QD + 1], x[X_QD + 2],
                   XI[e, tk.I_PHASE], x[X_BOOK + tk.B_T_PHASE], tkk, fm,
                   force_1(x[X_XI], x[X_Q], x[X_Q + 1], x[X_Q + 2], fm, fo), obs[e])
+        if P[P_FLAGS + 7] > 0.5:
+            observe_markov_1(x[X_THV], x[X_THV + 1], x[X_THV + 2], XI[e, tk.I_CYCLE], XI[e, tk.I_EP_STEPS], tkk,
+                             obs[e])
 
 
 class Buffers(NamedTuple):
@@ -236,10 +274,11 @@ def _buffers(X: np.ndarray, XI: np.ndarray, obs: np.ndarray) -> Buffers:
     return Buffers(X, XI, X[:, X_ACTION], obs, X[:, X_OUT:])
 
 
-def new_buffers(B: int) -> Buffers:
+def new_buffers(B: int, markov: bool = False) -> Buffers:
     X = np.zeros((B, N_X))
     X[:, X_OUT:] = np.nan
-    return _buffers(X, np.zeros((B, len(tk.BOOK_INT)), dtype=np.int64), np.zeros((B, N_OBS), dtype=np.float32))
+    return _buffers(X, np.zeros((B, len(tk.BOOK_INT)), dtype=np.int64),
+                    np.zeros((B, N_OBS_MARKOV if markov else N_OBS), dtype=np.float32))
 
 
 def views(buf: Buffers) -> tuple[S.State, tk.Book]:

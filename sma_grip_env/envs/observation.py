@@ -29,26 +29,62 @@ OBS_TABLE: tuple[tuple[str, str, float, float], ...] = (
     ("theta2_dot_rad_s", "rad/s", -200.0, 200.0),
     ("theta3_dot_rad_s", "rad/s", -200.0, 200.0),
 )
+# appended with ``markov_observation=True``: with them the observation holds the whole state
+# of the task (the flexures' Maxwell relaxation angles decide where a held finger creeps;
+# the cycles and the time left decide the value of the remaining episode)
+OBS_TABLE_MARKOV: tuple[tuple[str, str, float, float], ...] = OBS_TABLE + (
+    ("theta1_relaxed_rad", "rad", -1.5, 3.5),
+    ("theta2_relaxed_rad", "rad", -1.5, 3.5),
+    ("theta3_relaxed_rad", "rad", -1.5, 3.5),
+    ("cycles_left", "1", 0.0, 1000.0),
+    ("time_left_s", "s", 0.0, 3600.0),
+)
 OBS_NAMES = tuple(r[0] for r in OBS_TABLE)
-OBS_LOW = np.array([r[2] for r in OBS_TABLE], dtype=np.float32)
-OBS_HIGH = np.array([r[3] for r in OBS_TABLE], dtype=np.float32)
 N_OBS = len(OBS_TABLE)
+N_OBS_MARKOV = len(OBS_TABLE_MARKOV)
+_LOW_ALL = np.array([r[2] for r in OBS_TABLE_MARKOV], dtype=np.float32)
+_HIGH_ALL = np.array([r[3] for r in OBS_TABLE_MARKOV], dtype=np.float32)
+OBS_LOW = _LOW_ALL[:N_OBS].copy()
+OBS_HIGH = _HIGH_ALL[:N_OBS].copy()
 
 
-def observation_table_markdown() -> str:
+def obs_table(markov: bool = False) -> tuple[tuple[str, str, float, float], ...]:
+    """The observation's (name, unit, low, high) rows for an env's ``markov_observation``."""
+    return OBS_TABLE_MARKOV if markov else OBS_TABLE
+
+
+def obs_bounds(markov: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """(low, high) float32 arrays of the observation space."""
+    n = N_OBS_MARKOV if markov else N_OBS
+    return _LOW_ALL[:n].copy(), _HIGH_ALL[:n].copy()
+
+
+def observation_table_markdown(markov: bool = False) -> str:
     lines = ["| index | quantity | unit | min | max |", "|---|---|---|---|---|"]
-    lines += [f"| {i} | {n} | {u} | {lo:g} | {hi:g} |" for i, (n, u, lo, hi) in enumerate(OBS_TABLE)]
+    lines += [f"| {i} | {n} | {u} | {lo:g} | {hi:g} |" for i, (n, u, lo, hi) in enumerate(obs_table(markov))]
     return "\n".join(lines)
 
 
 @njit
 def _put(out, j, v):
     x = np.float32(v)
-    if x < OBS_LOW[j]:
-        x = OBS_LOW[j]
-    elif x > OBS_HIGH[j]:
-        x = OBS_HIGH[j]
+    if x < _LOW_ALL[j]:
+        x = _LOW_ALL[j]
+    elif x > _HIGH_ALL[j]:
+        x = _HIGH_ALL[j]
     out[j] = x
+
+
+@njit
+def observe_markov_1(thv0, thv1, thv2, cycle, ep_steps, tkk, out):
+    """The ``markov_observation`` entries (rows N_OBS... of :data:`OBS_TABLE_MARKOV`) into ``out``:
+    the relaxation angles (joint coordinates), the cycles left and the episode time left
+    (``ep_steps`` physics steps of ``dt_s`` taken)."""
+    _put(out, N_OBS, thv0)
+    _put(out, N_OBS + 1, thv1)
+    _put(out, N_OBS + 2, thv2)
+    _put(out, N_OBS + 3, tkk.n_cycles - cycle)
+    _put(out, N_OBS + 4, max(tkk.max_episode_s - ep_steps * tkk.dt_s, 0.0))
 
 
 @njit

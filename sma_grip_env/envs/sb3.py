@@ -25,6 +25,7 @@ class SB3VecEnv(VecEnv):
         self.venv = venv if venv is not None else SMAGripVectorEnv(num_envs=num_envs, **kwargs)
         self._actions: np.ndarray | None = None
         self._t0 = time.time()
+        self._repeat = self.venv.config.action_repeat   # episode_steps counts physics steps
         super().__init__(self.venv.num_envs, self.venv.single_observation_space, self.venv.single_action_space)
 
     def reset(self):
@@ -52,7 +53,7 @@ class SB3VecEnv(VecEnv):
             infos[i]["terminal_observation"] = info["final_obs"][i]
             infos[i]["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
             infos[i]["episode_metrics"] = ep
-            infos[i]["episode"] = {"r": float(ep["episode_return"]), "l": int(ep["episode_steps"]),
+            infos[i]["episode"] = {"r": float(ep["episode_return"]), "l": -(-int(ep["episode_steps"]) // self._repeat),
                                    "t": round(time.time() - self._t0, 6)}
         return obs, reward.astype(np.float32), dones, infos
 

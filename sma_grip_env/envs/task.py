@@ -116,6 +116,8 @@ class TaskConfig:
     open_fraction: float = 0.5
     stroke_reference_s: float = 5.0      # the stroke is what the austenitic wire pulls in this time
     max_episode_s: float = 120.0
+    action_repeat: int = 1                # physics steps per env step (the decision interval / dt_s)
+    markov_observation: bool = False      # + relaxation state, cycles left, time left
     reward: RewardWeights = field(default_factory=RewardWeights)
     randomization: Randomization = field(default_factory=Randomization)
 
@@ -129,6 +131,14 @@ class TaskConfig:
         if not (0 < self.open_fraction < self.hold_fraction <= self.closed_fraction < 1):
             raise ParameterError("thresholds: need 0 < open_fraction < hold_fraction <= closed_fraction < 1")
         S.get_scene(self.scene)
+        if self.action_repeat * self.dt_s > self.t_hold_s + 1e-12:
+            raise ParameterError(f"action_repeat: the decision interval action_repeat * dt_s = "
+                                 f"{self.action_repeat * self.dt_s:g} s must not exceed t_hold_s = {self.t_hold_s:g} s")
+
+    @property
+    def decision_s(self) -> float:
+        """Simulated time per env step: ``action_repeat * dt_s``."""
+        return self.action_repeat * self.dt_s
 
     @classmethod
     def from_kwargs(cls, **kw: Any) -> "TaskConfig":

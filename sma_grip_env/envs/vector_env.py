@@ -35,7 +35,7 @@ from .. import system as S
 from ..params import KELVIN_OFFSET
 from . import kernel as K
 from . import task as tk
-from .observation import OBS_HIGH, OBS_LOW
+from .observation import obs_bounds
 
 class SMAGripVectorEnv(VectorEnv):
     """Batched SMAGrip (see :class:`~sma_grip_env.envs.grip_env.SMAGripEnv` for the task)."""
@@ -54,12 +54,12 @@ class SMAGripVectorEnv(VectorEnv):
         self.config = tk.TaskConfig.from_kwargs(**kwargs)
         self.num_envs = num_envs
         self.render_mode = render_mode
-        self.metadata = {**self.metadata, "render_fps": int(round(1.0 / self.config.dt_s))}
+        self.metadata = {**self.metadata, "render_fps": max(1, int(round(1.0 / self.config.decision_s)))}
         self.base_task = tk.compile_task(self.config)
         self.task = self.base_task
         self.single_action_space = spaces.Box(-1.0, 1.0, (1,), dtype=np.float32)
         self.action_space = batch_space(self.single_action_space, num_envs)
-        self.single_observation_space = spaces.Box(OBS_LOW, OBS_HIGH, dtype=np.float32)
+        self.single_observation_space = spaces.Box(*obs_bounds(self.config.markov_observation), dtype=np.float32)
         self.observation_space = batch_space(self.single_observation_space, num_envs)
         self._rngs = [seeding.np_random(None)[0] for _ in range(num_envs)]
         self._presets = [self.base_task.preset] * num_envs
@@ -68,7 +68,7 @@ class SMAGripVectorEnv(VectorEnv):
         self.book: tk.Book | None = None
         self.last_current_A = np.zeros(num_envs)
         self._renderer = None
-        self._buf = K.new_buffers(num_envs)
+        self._buf = K.new_buffers(num_envs, self.config.markov_observation)
         self._P = K.pack_shared(self.base_task)
         self._nominal_row = K.pack_env(self.base_task.model.thermal, self.base_task.model.kinetics)
         self._Pe = self._nominal_row.copy()

@@ -133,6 +133,11 @@ TASK: dict[str, Limit] = {
                                 "elastic fingers settle in it)", lo_open=True, unit="s"),
     "max_episode_s": Limit(0.0, 3600.0, "episode time limit (the one time limit, any dt_s)", lo_open=True,
                            unit="s"),
+    "action_repeat": Limit(1, 1000, "physics steps (dt_s each) per env step, one action held over them (the "
+                           "decision interval is action_repeat * dt_s, at most t_hold_s: one cycle ends per "
+                           "decision at most)", kind="int"),
+    "markov_observation": Limit(kind="bool", why="append the flexures' relaxation state, the cycles left and "
+                                "the time left to the observation (then it holds the whole state)"),
 }
 
 _W = "per-second penalty weight; above 1e6 the reward loses the other terms to round-off"
