@@ -77,6 +77,13 @@ class Args:
 
 
 ACTIVATIONS = {"tanh": "Tanh", "relu": "ReLU", "elu": "ELU"}
+ALGOS = {"PPO": "stable_baselines3", "SAC": "stable_baselines3", "TD3": "stable_baselines3", "TQC": "sb3_contrib"}
+
+
+def algo_class(name: str):
+    import importlib
+
+    return getattr(importlib.import_module(ALGOS[name]), name)
 # config warm_start key -> Args field
 WARM_START_FLAGS = {"controller": "bc_from", "margin_s": "bc_margin_s", "episodes": "bc_episodes",
                     "epochs": "bc_epochs", "value_warmup_steps": "value_warmup_steps",
@@ -116,6 +123,8 @@ class PPOConfig:
     policy_kwargs: dict = field(default_factory=dict)
     env_kwargs: dict = field(default_factory=dict)
     warm_start: dict = field(default_factory=dict)   # defaults of the --bc-* flags (see Args)
+    algo: str = "PPO"            # or SAC / TD3 (stable-baselines3), TQC (sb3-contrib)
+    algo_kwargs: dict = field(default_factory=dict)  # further keyword arguments of the algorithm class
 
     def __post_init__(self) -> None:
         if self.n_envs < 1 or self.n_steps < 1 or self.batch_size < 1 or self.n_timesteps <= 0:
@@ -127,7 +136,11 @@ class PPOConfig:
         bad = set(self.warm_start) - set(WARM_START_FLAGS)
         if bad:
             raise ValueError(f"ppo config: unknown warm_start key(s) {sorted(bad)} (known: {sorted(WARM_START_FLAGS)})")
-        unknown = set(self.policy_kwargs) - {"net_arch", "activation_fn", "log_std_init"}
+        if self.algo not in ALGOS:
+            raise ValueError(f"config: algo must be one of {sorted(ALGOS)}, got {self.algo!r}")
+        if self.warm_start and self.algo != "PPO":
+            raise ValueError("config: warm_start (behaviour cloning) is implemented for PPO only")
+        unknown = set(self.policy_kwargs) - {"net_arch", "activation_fn", "log_std_init", "squash_output", "full_std"}
         if unknown:
             raise ValueError(f"ppo config: unknown policy_kwargs {sorted(unknown)}")
         act = self.policy_kwargs.get("activation_fn", "tanh")
@@ -308,7 +321,7 @@ def train(args: Args, report: Callable[[dict[str, Any]], None] | None = None) ->
     args = resolve_warm_start(args, cfg)
     total = int(args.total_timesteps or cfg.n_timesteps)
     env_kwargs = resolve_env_kwargs(args.env_id, cfg, args.randomize)
-    name = args.run_name or f"ppo-{args.env_id.split('-')[0]}-s{args.seed}{'-rand' if args.randomize else ''}"
+    name = args.run_name or f"{cfg.algo.lower()}-{args.env_id.split('-')[0]}-s{args.seed}{'-rand' if args.randomize else ''}"
     out = Path(args.runs_dir) / name
     out.mkdir(parents=True, exist_ok=True)
     args_out = {**dataclasses.asdict(args), "config": repo_relative(args.config), "runs_dir": repo_relative(args.runs_dir)}
@@ -319,12 +332,17 @@ def train(args: Args, report: Callable[[dict[str, Any]], None] | None = None) ->
     env = SB3VecEnv(num_envs=cfg.n_envs, **env_kwargs)
     env.seed(args.seed)
     if cfg.normalize:
-        env = VecNormalize(env, gamma=cfg.gamma)
-    model = PPO(cfg.policy, env, n_steps=cfg.n_steps, batch_size=cfg.batch_size, n_epochs=cfg.n_epochs,
-                gamma=cfg.gamma, gae_lambda=cfg.gae_lambda, learning_rate=cfg.sb3_learning_rate(),
-                clip_range=cfg.clip_range, ent_coef=cfg.ent_coef, vf_coef=cfg.vf_coef,
-                max_grad_norm=cfg.max_grad_norm, policy_kwargs=cfg.sb3_policy_kwargs(), seed=args.seed,
-                device="cpu", verbose=0)
+        env = VecNormalize(env, gamma=cfg.gamma, norm_reward=cfg.algo == "PPO")
+    if cfg.algo == "PPO":
+        model = PPO(cfg.policy, env, n_steps=cfg.n_steps, batch_size=cfg.batch_size, n_epochs=cfg.n_epochs,
+                    gamma=cfg.gamma, gae_lambda=cfg.gae_lambda, learning_rate=cfg.sb3_learning_rate(),
+                    clip_range=cfg.clip_range, ent_coef=cfg.ent_coef, vf_coef=cfg.vf_coef,
+                    max_grad_norm=cfg.max_grad_norm, policy_kwargs=cfg.sb3_policy_kwargs(), seed=args.seed,
+                    device="cpu", verbose=0, **cfg.algo_kwargs)
+    else:   # an off-policy algorithm (SAC, TD3; TQC from sb3-contrib): its own keys in algo_kwargs
+        model = algo_class(cfg.algo)(cfg.policy, env, gamma=cfg.gamma, learning_rate=cfg.sb3_learning_rate(),
+                                     batch_size=cfg.batch_size, policy_kwargs=cfg.sb3_policy_kwargs(),
+                                     seed=args.seed, device="cpu", verbose=0, **cfg.algo_kwargs)
     model.set_logger(configure(str(out), ["csv"] + (["tensorboard"] if args.tensorboard else [])))
 
     history: list[dict[str, float]] = []
@@ -363,7 +381,8 @@ def train(args: Args, report: Callable[[dict[str, Any]], None] | None = None) ->
 
     evaluator = PeriodicEval()
     callbacks = CallbackList([evaluator, CheckpointCallback(max(args.checkpoint_every // cfg.n_envs, 1),
-                                                            str(out / "checkpoints"), name_prefix="ppo")])
+                                                            str(out / "checkpoints"), name_prefix=cfg.algo.lower(),
+                                                            save_vecnormalize=cfg.normalize)])
     if args.bc_from:
         evaluator.init_callback(model)
         bc = behaviour_clone(model, env if cfg.normalize else None, args.bc_from, env_kwargs, args.bc_episodes,

@@ -46,12 +46,13 @@ def rollout(env, seed, n_steps, action_seed=123, options=None):
 
 # ---------------------------------------------------------------- 1. API checkers, registration
 @pytest.mark.parametrize("env_id", ENV_IDS)
-@pytest.mark.parametrize("randomization", [False, True], ids=["nominal", "randomized"])
-def test_env_checkers_pass_without_warnings(env_id, randomization):
+@pytest.mark.parametrize("kwargs", [{}, {"randomization": True}, {"action_repeat": 5},
+                                    {"markov_observation": True, "action_repeat": 10, "release_interlock": True}],
+                         ids=["nominal", "randomized", "action_repeat", "markov_interlock"])
+def test_env_checkers_pass_without_warnings(env_id, kwargs):
     from gymnasium.utils.env_checker import check_env as gym_check_env
     from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
-    kwargs = {"randomization": True} if randomization else {}
     env = gym.make(env_id, **kwargs)
     # warm-up outside the recorder (first calls may compile kernels); the checks themselves
     # must then be silent

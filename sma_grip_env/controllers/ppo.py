@@ -39,7 +39,7 @@ from .base import N_OBS, Controller
 MODEL_NAMES = ("best_model.zip", "model.zip", "final_model.zip")
 REPO_ROOT = Path(__file__).resolve().parents[2]   # the checkout (editable install) holding runs/
 STATS_NAMES = ("vecnormalize.pkl", "vec_normalize.pkl")
-INTERFACE_KEYS = ("action_repeat", "markov_observation")   # see PPOController.interface_kwargs
+INTERFACE_KEYS = ("action_repeat", "markov_observation", "release_interlock")   # see PPOController.interface_kwargs
 
 
 class PolicyNotFound(ValueError):
@@ -176,8 +176,9 @@ class PPOController(PolicyController):
 
     def interface_kwargs(self) -> dict[str, Any]:
         """The env arguments that define the policy's interface, from the training config:
-        ``action_repeat`` (its decision interval) and ``markov_observation`` (its input
-        width). ``sma-grip evaluate`` evaluates the policy with them."""
+        ``action_repeat`` (its decision interval), ``markov_observation`` (its input width) and
+        ``release_interlock`` (it never learned to act while releasing). ``sma-grip evaluate``
+        evaluates the policy with them."""
         kw = self.train_env_kwargs or {}
         out = {k: kw[k] for k in INTERFACE_KEYS if k in kw}
         if "markov_observation" not in out and self.n_obs == N_OBS_MARKOV:

@@ -12,7 +12,7 @@ from .. import system as S
 from ..params import KELVIN_OFFSET
 from . import kernel as K
 from . import task as tk
-from .observation import obs_bounds
+from .observation import N_OBS, OBS_TABLE_MARKOV, obs_bounds, observation_table_markdown
 
 
 class SMAGripEnv(gym.Env):
@@ -37,25 +37,18 @@ class SMAGripEnv(gym.Env):
 
     ``Box(low, high, (13,), float32)``; values are clipped into the bounds.
 
-    | index | quantity | unit | min | max |
-    |---|---|---|---|---|
-    | 0 | temperature_C (wire) | degC | -50 | 1000 |
-    | 1 | austenite_fraction | 1 | 0 | 1 |
-    | 2 | theta1_rad | rad | -1.5 | 3.5 |
-    | 3 | theta2_rad | rad | -1.5 | 3.5 |
-    | 4 | theta3_rad | rad | -1.5 | 3.5 |
-    | 5 | tendon_force_N | N | 0 | 100 |
-    | 6 | grip_command (1 grip, 0 release) | 1 | 0 | 1 |
-    | 7 | time_in_phase_s | s | 0 | 600 |
-    | 8 | holding (in the hold phase) | 1 | 0 | 1 |
-    | 9 | closure_progress (0 cold equilibrium, 1 closed threshold) | 1 | -2 | 3 |
-    | 10 | theta1_dot_rad_s | rad/s | -200 | 200 |
-    | 11 | theta2_dot_rad_s | rad/s | -200 | 200 |
-    | 12 | theta3_dot_rad_s | rad/s | -200 | 200 |
+    {observation_table}
+
+    With ``markov_observation=True`` (``Box(low, high, (18,), float32)``) five entries follow,
+    and the observation then holds the whole state of the task (the relaxation angles decide
+    where a finger that is held creeps, the cycles and the time left what the rest of the
+    episode is worth):
+
+    {markov_rows}
 
     ## Rewards
 
-    Per step (all rates times ``dt``): ``-time`` while the episode runs;
+    Per physics step (all rates times ``dt``): ``-time`` while the episode runs;
     ``-overheat * (T - T_max)/10 K``; ``-not_held`` while holding with the finger below the
     hold threshold; ``-energy * i^2 R dt``;
     ``-(damage + time * max_episode_s)`` once if the damage temperature is exceeded (it ends
@@ -90,14 +83,26 @@ class SMAGripEnv(gym.Env):
     ``dt_s`` (the one time limit: no ``max_episode_steps`` is registered). Each completed cycle puts its metrics in
     ``info["cycle"]`` (close_latency_s, open_latency_s, cycle_time_s, peak_temperature_C,
     time_above_T_max_s, energy_J, grip_force_N, held_fraction); the final step's info has
-    ``info["episode_metrics"]`` totals (not ``"episode"``, which Monitor wrappers own).
+    ``info["episode_metrics"]`` totals (not ``"episode"``, which Monitor wrappers own;
+    ``episode_steps`` counts physics steps).
+
+    ## Decision interval
+
+    ``action_repeat=k`` (default 1): each env step holds the action for ``k`` physics steps of
+    ``dt_s`` (the physics and the task bookkeeping still run at ``dt_s``; the step ends early
+    if the episode does). The reward is the sum over them, with the shaping potential-based at
+    the decision level (``shaping_gamma * phi(end) - phi(start)``, so ``shaping_gamma`` is the
+    agent's discount per decision); ``info["cost"]`` counts the physics steps above T_max
+    (``info["episode_cost"] * dt_s`` is the time above it); a cycle completed inside the step
+    reports its metrics; the time limit is still ``max_episode_s``. The decision interval
+    ``k * dt_s`` must not exceed ``t_hold_s``.
 
     ## Arguments
 
     ``gymnasium.make("sma_grip_env:SMAGrip-v0", preset="default", scene="full", dt_s=0.02,
     I_max_A=2.5, T_max_C=None, T_damage_C=None, t_hold_s=1.0, n_cycles=3,
     closed_fraction=0.9, hold_fraction=0.8, open_fraction=0.5, stroke_reference_s=5.0,
-    max_episode_s=120.0,
+    max_episode_s=120.0, action_repeat=1, markov_observation=False,
     reward={...}, randomization={...} or True, render_mode=None)`` — see
     :class:`~sma_grip_env.envs.task.TaskConfig`. ``preset`` is a preset name or a YAML
     path. Thresholds are fractions of the stroke from the cold static equilibrium to the
@@ -231,3 +236,14 @@ class SMAGripEnv(gym.Env):
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
+
+
+def _markov_rows() -> str:
+    rows = observation_table_markdown(markov=True).splitlines()
+    return "\n    ".join(rows[:2] + rows[2 + N_OBS:])
+
+
+# the tables of the docstring come from the observation layout (observation.OBS_TABLE_MARKOV)
+assert len(OBS_TABLE_MARKOV) == N_OBS + 5
+SMAGripEnv.__doc__ = SMAGripEnv.__doc__.replace(
+    "{observation_table}", observation_table_markdown().replace("\n", "\n    ")).replace("{markov_rows}", _markov_rows())

@@ -47,8 +47,8 @@ N_X = X_OUT + len(tk.OUTPUTS)
 N_FINGER = sum(n for _, n in fg.FLAT_FIELDS)
 P_FORCE = N_FINGER                      # model, delta0, k, delta_max, grid0, dgrid, c_t
 P_TASK = P_FORCE + 7
-P_FLAGS = P_TASK + len(tk.TaskK._fields)  # n_sub, dynamic, method, coriolis, relax, linear, repeat, markov
-P_TABLE = P_FLAGS + 8
+P_FLAGS = P_TASK + len(tk.TaskK._fields)  # n_sub, dynamic, method, coriolis, relax, linear, repeat, markov,
+P_TABLE = P_FLAGS + 9                     # release interlock
 
 # per-parameter-set row: ThermalK floats, its two modes, then KineticsK
 _TH_FLOATS = tuple(f for f in thermal.ThermalK._fields if f not in ("conv_mode", "res_mode"))
@@ -68,7 +68,8 @@ def pack_shared(task: tk.Task, dt: float | None = None) -> np.ndarray:
     parts.append(np.array(tk.task_k(task, dt), dtype=float))
     cfg = task.config
     parts.append(np.array([S.n_substeps(dt, m), sc.finger_dynamics, METHODS[sc.integrator], sc.coriolis, m.relax,
-                           m.linear_thermal, cfg.action_repeat, cfg.markov_observation], dtype=float))
+                           m.linear_thermal, cfg.action_repeat, cfg.markov_observation, cfg.release_interlock],
+                          dtype=float))
     parts.append(np.asarray(fo.table, dtype=float))
     return np.ascontiguousarray(np.concatenate(parts))
 
@@ -132,6 +133,7 @@ def _env_step_one(e, P, Pe, X, XI, obs, fm, fo, tkk):
     linear = P[g + 5] > 0.5
     repeat = int(P[g + 6])
     markov = P[g + 7] > 0.5
+    interlock = P[g + 8] > 0.5
     ny = 9 if relax else 6
     x = X[e]
     bi = XI[e]
@@ -148,10 +150,12 @@ def _env_step_one(e, P, Pe, X, XI, obs, fm, fo, tkk):
     F = 0.0
     T1 = x[X_T]
     xi1 = x[X_XI]
+    cur_last = cur
     for k in range(repeat):
         T0 = x[X_T]
         ex_prev = _excursion(x, fm.r)
-        T1, xi1, y, joule, _ = S.step_env_1(T0, x[X_XI], x[X_Q:X_Q + ny].copy(), cur, tkk.dt_s, n_sub, 0, thr,
+        cur_last = 0.0 if interlock and not tk.grip_command_1(bi[tk.I_PHASE]) else cur
+        T1, xi1, y, joule, _ = S.step_env_1(T0, x[X_XI], x[X_Q:X_Q + ny].copy(), cur_last, tkk.dt_s, n_sub, 0, thr,
                                             kinr, fm, fo, dynamic, method, coriolis, relax, linear)
         x[X_T] = T1
         x[X_XI] = xi1
@@ -183,7 +187,7 @@ def _env_step_one(e, P, Pe, X, XI, obs, fm, fo, tkk):
         o[tk.O_COST] = cost
         o[tk.O_CYCLE_DONE] = 1.0 if cycle_done else 0.0
     o[tk.O_TRUNCATED] = 1.0 if truncated else 0.0
-    o[tk.O_CURRENT] = cur
+    o[tk.O_CURRENT] = cur_last
     o[tk.O_TEMPERATURE_C] = T1 - KELVIN_OFFSET
     observe_1(T1, xi1, x[X_Q], x[X_Q + 1], x[X_Q + 2], x[X_QD], x[X_QD + 1], x[X_QD + 2], bi[tk.I_PHASE],
               x[X_BOOK + tk.B_T_PHASE], tkk, fm, F, obs[e])

@@ -59,9 +59,18 @@ def obs_bounds(markov: bool = False) -> tuple[np.ndarray, np.ndarray]:
     return _LOW_ALL[:n].copy(), _HIGH_ALL[:n].copy()
 
 
+OBS_NOTES = {"temperature_C": "wire", "grip_command": "1 grip, 0 release", "holding": "in the hold phase",
+             "closure_progress": "0 cold equilibrium, 1 closed threshold",
+             "theta1_relaxed_rad": "the flexures' Maxwell (dashpot) angles", "cycles_left": "n_cycles - completed",
+             "time_left_s": "max_episode_s - elapsed"}
+
+
 def observation_table_markdown(markov: bool = False) -> str:
+    """The observation table of the env docstring and docs (generated from :data:`OBS_TABLE_MARKOV`)."""
     lines = ["| index | quantity | unit | min | max |", "|---|---|---|---|---|"]
-    lines += [f"| {i} | {n} | {u} | {lo:g} | {hi:g} |" for i, (n, u, lo, hi) in enumerate(obs_table(markov))]
+    for i, (n, u, lo, hi) in enumerate(obs_table(markov)):
+        q = f"{n} ({OBS_NOTES[n]})" if n in OBS_NOTES else n
+        lines.append(f"| {i} | {q} | {u} | {lo:g} | {hi:g} |")
     return "\n".join(lines)
 
 

@@ -54,7 +54,7 @@ class RewardWeights:
     not_held: float = 2.0      # -not_held per second while holding but not closed
     energy: float = 0.0        # -energy per joule of Joule heat
     shaping: float = 0.0       # potential-based shaping on closure progress (0 = off; opt-in: 1.0)
-    shaping_thermal: float = 0.0  # potential-based shaping on wire temperature toward As (0 = off; opt-in: 1.0)
+    shaping_thermal: float = 0.0  # potential-based shaping on wire temperature toward Af (0 = off; opt-in: 1.0)
     damage: float = 10.0       # one-off penalty when the damage temperature ends the episode,
                                # on top of time * max_episode_s (so that ending early never pays)
     shaping_gamma: float | None = None  # the agent's discount; required when shaping is on
@@ -118,6 +118,7 @@ class TaskConfig:
     max_episode_s: float = 120.0
     action_repeat: int = 1                # physics steps per env step (the decision interval / dt_s)
     markov_observation: bool = False      # + relaxation state, cycles left, time left
+    release_interlock: bool = False       # the release command cuts the current (the action is ignored)
     reward: RewardWeights = field(default_factory=RewardWeights)
     randomization: Randomization = field(default_factory=Randomization)
 
@@ -184,7 +185,7 @@ class Task(NamedTuple):
     T_max_K: float
     T_damage_K: float
     warm_from_K: float          # shaping: the wire is "cold" (0) at this temperature ...
-    warm_to_K: float            # ... and "warm" (1) at this one (nominal T_amb and As)
+    warm_to_K: float            # ... and "warm" (1) at this one (nominal T_amb and Af)
 
 
 def compile_task(config: TaskConfig, preset: Preset | None = None, limits_from: "Task | None" = None) -> Task:
@@ -217,7 +218,7 @@ def compile_task(config: TaskConfig, preset: Preset | None = None, limits_from: 
     kin = pre.params.kinetics
     T_max = kin.Af_K + 30.0 if config.T_max_C is None else config.T_max_C + KELVIN_OFFSET
     T_dmg = T_max + 100.0 if config.T_damage_C is None else config.T_damage_C + KELVIN_OFFSET
-    warm = (pre.params.thermal.T_amb_K, kin.As_K)
+    warm = (pre.params.thermal.T_amb_K, kin.Af_K)
     if limits_from is not None:
         T_max, T_dmg = limits_from.T_max_K, limits_from.T_damage_K
         warm = (limits_from.warm_from_K, limits_from.warm_to_K)
@@ -522,10 +523,11 @@ def potential(phase, cycle, excursion_m, T_K, task: Task):
     """Shaping potential phi, increasing along a good cycle and never dropping at a phase change.
 
     With u = shaping * closure_progress + shaping_thermal * warmth (warmth 0 at the nominal
-    ambient, 1 at the nominal As and above: the shaping leads the wire to where it starts to
-    transform and says nothing about heating further — the fastest cycles on the calibrated
-    finger stay below Af, a full transformation costs seconds of latent heat on the way back)
-    and C = 2 (shaping + shaping_thermal):
+    ambient, 1 at the nominal Af and above: the shaping leads the wire to where it has
+    transformed and says nothing about heating further — the time-optimal pulse peaks just
+    above Af (docs/controllers.md); while releasing, every kelvin the wire cools from Af pays,
+    where a ramp that ended at As left the first seconds of the cooling unpaid and taught
+    policies to keep a holding current on, docs/ppo.md) and C = 2 (shaping + shaping_thermal):
     gripping phi = C k + u; releasing phi = C k + C - u (k = completed cycles); done
     phi = C (n_cycles + 1). Heating and closing while gripping, cooling and opening while
     releasing and completing cycles all raise phi; as phi depends only on the env state,

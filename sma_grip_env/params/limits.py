@@ -136,6 +136,9 @@ TASK: dict[str, Limit] = {
     "action_repeat": Limit(1, 1000, "physics steps (dt_s each) per env step, one action held over them (the "
                            "decision interval is action_repeat * dt_s, at most t_hold_s: one cycle ends per "
                            "decision at most)", kind="int"),
+    "release_interlock": Limit(kind="bool", why="the release command cuts the current (a hardware interlock): "
+                               "the action is ignored while the finger opens, where the time-optimal current "
+                               "is zero anyway (docs/controllers.md)"),
     "markov_observation": Limit(kind="bool", why="append the flexures' relaxation state, the cycles left and "
                                 "the time left to the observation (then it holds the whole state)"),
 }
