@@ -203,7 +203,10 @@ def zoo_hyperparams(env_id: str, cfg: PPOConfig) -> dict[str, Any]:
     if cfg.warm_start:
         raise ValueError(f"{env_id}: warm_start (behaviour cloning) has no rl_zoo3 equivalent; "
                          "convert a from-scratch entry (e.g. configs/ppo-scratch.yaml)")
+    if cfg.algo != "PPO":
+        raise ValueError(f"{env_id}: configs/zoo/ppo.yml holds PPO entries, not {cfg.algo}")
     out: dict[str, Any] = {k: getattr(cfg, k) for k in ZOO_KEYS}
+    out.update(cfg.algo_kwargs)   # e.g. use_sde, sde_sample_freq: the zoo passes them to PPO as they are
     out["learning_rate"] = cfg.learning_rate if cfg.learning_rate_schedule == "constant" else f"lin_{cfg.learning_rate}"
     kw = dict(cfg.policy_kwargs)
     parts = [f"activation_fn=nn.{ACTIVATIONS[kw.pop('activation_fn', 'tanh')]}"]

@@ -164,13 +164,20 @@ def test_zoo_file_is_generated_from_our_configs():
         z = zoo[env_id]
         assert "warm_start" not in ours
         for k in ("n_envs", "n_steps", "batch_size", "n_epochs", "gamma", "gae_lambda", "clip_range",
-                  "ent_coef", "vf_coef", "max_grad_norm", "normalize", "policy", "learning_rate"):
+                  "ent_coef", "vf_coef", "max_grad_norm", "normalize", "policy"):
             assert z[k] == ours[k], (env_id, k)
+        lin = ours.get("learning_rate_schedule") == "linear"
+        assert z["learning_rate"] == (f"lin_{ours['learning_rate']}" if lin else ours["learning_rate"])
         assert float(z["n_timesteps"]) == float(ours["n_timesteps"])
+        for k, v in ours.get("algo_kwargs", {}).items():
+            assert z[k] == v, (env_id, k)
         pk = ours["policy_kwargs"]
-        assert z["policy_kwargs"] == (f"dict(log_std_init={pk['log_std_init']!r}, net_arch={pk['net_arch']!r}, "
+        squash = ", squash_output=True" if pk.get("squash_output") else ""
+        assert z["policy_kwargs"] == (f"dict(log_std_init={pk['log_std_init']!r}, net_arch={pk['net_arch']!r}{squash}, "
                                       f"activation_fn=nn.{ {'tanh': 'Tanh', 'relu': 'ReLU'}[pk['activation_fn']] })")
         assert z["env_kwargs"]["reward"] == {"shaping": 1.0, "shaping_thermal": 1.0, "shaping_gamma": ours["gamma"]}
+        for k, v in ours["env_kwargs"].items():
+            assert z["env_kwargs"][k] == v, (env_id, k)
         assert z["env_kwargs"]["preset"] == {"SMAGrip-v0": "default", "SMAGripThesis-v0": "thesis"}[env_id]
     # the shipped policy's entry is a warm start, which the zoo cannot do: refused, not dropped
     tp = sys.modules["train_ppo"]
@@ -200,13 +207,15 @@ def test_zoo_trains_with_the_generated_file_and_enjoy_loads_the_result(tmp_path)
     run = tmp_path / "logs" / "ppo" / "SMAGrip-v0_1"
     model = PPO.load(run / "SMAGrip-v0.zip", device="cpu")
     src = yaml.safe_load((ROOT / "configs" / "ppo-scratch.yaml").read_text())["SMAGrip-v0"]
-    assert model.gamma == src["gamma"] and model.gae_lambda == src["gae_lambda"]
-    assert model.lr_schedule(1.0) == model.lr_schedule(0.0) == src["learning_rate"] and model.n_steps == 128
+    assert model.gamma == src["gamma"] and model.gae_lambda == src["gae_lambda"] and model.n_steps == 128
+    assert model.lr_schedule(1.0) == src["learning_rate"] and model.lr_schedule(0.0) == 0.0   # "lin_<lr>"
+    assert model.use_sde and model.sde_sample_freq == src["algo_kwargs"]["sde_sample_freq"]
     assert model.policy.net_arch == src["policy_kwargs"]["net_arch"] and model.policy.activation_fn is nn.Tanh
     assert (run / "SMAGrip-v0" / "vecnormalize.pkl").is_file()
     saved = yaml.unsafe_load((run / "SMAGrip-v0" / "config.yml").read_text())
     assert dict(saved)["env_kwargs"]["reward"]["shaping_gamma"] == src["gamma"]
+    assert dict(saved)["env_kwargs"]["action_repeat"] == src["env_kwargs"]["action_repeat"] == 5
 
     out = _zoo("rl_zoo3.enjoy", "-f", "logs", "--exp-id", "1", "-n", "120", "--no-render", "--deterministic",
                "--env-kwargs", "n_cycles:1", "max_episode_s:1.0", cwd=tmp_path).stdout
-    assert "Episode Length 50" in out and "Mean reward" in out
+    assert "Episode Length 10" in out and "Mean reward" in out   # 1 s of 100 ms decisions

@@ -7,8 +7,8 @@ SMAGrip-v0:
   n_envs: 16
   n_timesteps: 1500000.0
   policy: MlpPolicy
-  n_steps: 256
-  batch_size: 1024
+  n_steps: 128
+  batch_size: 512
   n_epochs: 10
   gamma: 0.998
   gae_lambda: 0.95
@@ -17,10 +17,16 @@ SMAGrip-v0:
   vf_coef: 0.5
   max_grad_norm: 0.5
   normalize: true
-  learning_rate: 0.0003
-  policy_kwargs: dict(log_std_init=-0.5, net_arch=[64, 64], activation_fn=nn.Tanh)
+  use_sde: true
+  sde_sample_freq: 4
+  target_kl: 0.02
+  learning_rate: lin_0.0003
+  policy_kwargs: dict(log_std_init=-1.0, net_arch=[64, 64], squash_output=True, activation_fn=nn.Tanh)
   env_kwargs:
     preset: default
+    action_repeat: 5
+    markov_observation: true
+    release_interlock: true
     reward: {shaping: 1.0, shaping_thermal: 1.0, shaping_gamma: 0.998}
 SMAGripThesis-v0:
   n_envs: 16
