@@ -33,7 +33,6 @@ SMAGrip-v0:
   algo_kwargs:
     use_sde: true
     sde_sample_freq: 4
-    target_kl: 0.02     # stops an update's epochs early: without it, 2 of 3 seeds lost every cycle mid-run
   env_kwargs:
     action_repeat: 5
     markov_observation: true

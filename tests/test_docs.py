@@ -67,6 +67,6 @@ def test_snippet_runs_as_shown(name, lang, code, tmp_path):
     if "RecordVideo" in name:
         assert (tmp_path / "videos" / "smagrip-episode-0.mp4").stat().st_size > 1000
     if "raw Stable-Baselines3" in name:
-        assert proc.stdout.strip().splitlines()[-1] == "-87.42"   # the shipped policy scores as documented
+        assert proc.stdout.strip().splitlines()[-1] == "-54.91"   # the shipped policy scores as documented
     if "rl-baselines3-zoo" in name:
         assert (tmp_path / "logs" / "ppo" / "SMAGrip-v0_1" / "SMAGrip-v0.zip").is_file()

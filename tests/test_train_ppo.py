@@ -92,6 +92,30 @@ def test_smoke_training_writes_the_run_folder(tmp_path):
     assert len(r.episodes) == 1
 
 
+def test_sac_from_the_same_script(tmp_path):
+    """algo: SAC in the config trains SAC with its own keys (algo_kwargs) and the same run folder,
+    evaluation and env options; a PPO-only warm start is refused for it."""
+    cfg = {"SMAGrip-v0": {
+        "algo": "SAC", "n_envs": 2, "n_timesteps": 400, "batch_size": 32, "gamma": 0.99,
+        "policy_kwargs": {"net_arch": [16], "activation_fn": "relu"},
+        "algo_kwargs": {"buffer_size": 1000, "learning_starts": 100, "train_freq": 1, "gradient_steps": 1},
+        "env_kwargs": {"n_cycles": 1, "max_episode_s": 4.0, "action_repeat": 5, "release_interlock": True}}}
+    path = tmp_path / "sac.yaml"
+    path.write_text(yaml.safe_dump(cfg))
+    res = tp.train(tp.parse_args(["--config", str(path), "--runs-dir", str(tmp_path), "--eval-every", "200",
+                                  "--eval-episodes", "2", "--no-progress"]))
+    run = tmp_path / "sac-SMAGrip-s0"
+    assert res["run_dir"] == str(run) and (run / "model.zip").is_file() and len(res["history"]) >= 2
+    from stable_baselines3 import SAC
+
+    model = SAC.load(run / "model.zip", device="cpu")
+    assert model.batch_size == 32 and model.learning_starts == 100
+    with pytest.raises(ValueError, match="warm_start"):
+        tp.PPOConfig(**{**cfg["SMAGrip-v0"], "warm_start": {"controller": "optimal"}})
+    with pytest.raises(ValueError, match="algo"):
+        tp.PPOConfig(**{**cfg["SMAGrip-v0"], "algo": "DQN"})
+
+
 def test_behaviour_cloning_warm_start_fits_the_controller(tmp_path):
     """--bc-from: the cloned actor reproduces the demonstrating controller's actions (small
     MSE in action space), the clone is evaluated at timestep 0, and the critic warm-up runs."""
@@ -121,7 +145,9 @@ def test_shipped_policy_loads_and_completes_two_episodes():
 
     ctrl = PPOController(ROOT / "runs" / "ppo-default")
     assert ctrl.model_path.name == "best_model.zip" and ctrl.stats_path.name == "best_vecnormalize.pkl"
-    kw = ev.env_kwargs_for("default")
+    # trained from scratch with the learnable-task options (configs/ppo-scratch.yaml): evaluated with them
+    assert ctrl.interface_kwargs() == {"action_repeat": 5, "markov_observation": True, "release_interlock": True}
+    kw = {**ev.env_kwargs_for("default"), **ctrl.interface_kwargs()}
     assert ctrl.env_mismatch(kw) == []
     run = ev.run_episodes(ctrl, episodes=2, seed=0, env_kwargs=kw, record_trace=False)
     s = ev.summarize_episodes(run.episodes, run.task)
@@ -147,7 +173,7 @@ def _strings(node):
         yield node
 
 
-@pytest.mark.parametrize("run", ["ppo-default", "ppo-default-rand"])
+@pytest.mark.parametrize("run", ["ppo-default", "ppo-default-rand", "ppo-bc"])
 def test_shipped_configs_say_what_the_policy_was_trained_with(run):
     """runs/*/config.yaml: no absolute path of any machine, and the full reward of training
     (the env's default since issue 18 is no shaping): loading it reproduces the training env."""

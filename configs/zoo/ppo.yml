@@ -19,7 +19,6 @@ SMAGrip-v0:
   normalize: true
   use_sde: true
   sde_sample_freq: 4
-  target_kl: 0.02
   learning_rate: lin_0.0003
   policy_kwargs: dict(log_std_init=-1.0, net_arch=[64, 64], squash_output=True, activation_fn=nn.Tanh)
   env_kwargs:

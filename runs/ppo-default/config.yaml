@@ -1,41 +1,44 @@
 args:
   env_id: SMAGrip-v0
-  config: configs/ppo.yaml
+  config: configs/ppo-scratch.yaml
   seed: 0
   total_timesteps: 0
   randomize: false
-  run_name: ''
+  run_name: ppo-default
   runs_dir: runs
   eval_every: 50000
-  eval_episodes: 16
+  eval_episodes: 8
   checkpoint_every: 250000
   tensorboard: false
-  progress: true
+  progress: false
   torch_threads: 1
-  bc_from: optimal
-  bc_margin_s: 0.02
+  bc_from: ''
+  bc_margin_s: 0.0
   bc_episodes: 16
   bc_epochs: 300
   value_warmup_steps: 100000
-  freeze_normalization: true
+  freeze_normalization: false
 env_id: SMAGrip-v0
 env_kwargs:
   preset: default
+  action_repeat: 5
+  release_interlock: true
+  markov_observation: true
   reward:
     shaping: 1.0
     shaping_thermal: 1.0
     shaping_gamma: 0.998
 hyperparameters:
   n_envs: 16
-  n_timesteps: 300000.0
+  n_timesteps: 1500000.0
   policy: MlpPolicy
-  n_steps: 256
-  batch_size: 1024
+  n_steps: 128
+  batch_size: 512
   n_epochs: 10
   gamma: 0.998
   gae_lambda: 0.95
-  learning_rate: 5.0e-05
-  learning_rate_schedule: constant
+  learning_rate: 0.0003
+  learning_rate_schedule: linear
   clip_range: 0.2
   ent_coef: 0.0
   vf_coef: 0.5
@@ -46,18 +49,18 @@ hyperparameters:
     - 64
     - 64
     activation_fn: tanh
-    log_std_init: -2.0
-  env_kwargs: {}
-  warm_start:
-    controller: optimal
-    margin_s: 0.02
-    episodes: 16
-    epochs: 300
-    value_warmup_steps: 100000.0
-    freeze_normalization: true
-total_timesteps: 300000
-behaviour_cloning:
-  samples: 51328
-  mse: 0.000194986118003726
-  seconds: 123.1
-wall_time_s: 188.7
+    log_std_init: -1.0
+    squash_output: true
+  env_kwargs:
+    action_repeat: 5
+    release_interlock: true
+    markov_observation: true
+  warm_start: {}
+  algo: PPO
+  algo_kwargs:
+    use_sde: true
+    sde_sample_freq: 4
+total_timesteps: 1500000
+wall_time_s: 319.9
+note: trained as run 'M' of docs/ppo.md's experiment log from a copy of configs/ppo-scratch.yaml
+  with the same settings (args.config and runs_dir rewritten to the repository's names)
