@@ -22,7 +22,8 @@ differs from the training env.
 
 Observations are normalized with the saved statistics (no updates) and the policy acts
 deterministically; SB3 clips its actions into the action space [-1, 1].
-The algorithm is PPO unless ``algo`` names another SB3 class (e.g. ``"SAC"``).
+The algorithm is the one the run's ``config.yaml`` names (``hyperparameters.algo``: SAC runs of
+the training script), else PPO, unless ``algo`` names another SB3 (or sb3-contrib) class.
 """
 
 from __future__ import annotations
@@ -94,6 +95,20 @@ def find_policy_files(path: str | Path) -> tuple[Path, Path | None]:
     return model, stats
 
 
+def _read_config(path: Path) -> dict[str, Any] | None:
+    """The run folder's resolved ``config.yaml`` as a dict, or None (missing or unreadable: it
+    only loses the env-mismatch warning and the algorithm's name)."""
+    if not path.is_file():
+        return None
+    try:
+        import yaml
+
+        data = yaml.safe_load(path.read_text())
+    except Exception:  # noqa: BLE001
+        return None
+    return data if isinstance(data, dict) else None
+
+
 class PolicyController(Controller):
     """Deterministic actions of an SB3 model in memory (``model.predict``), the observations
     normalized with ``normalizer`` (a ``VecNormalize``, or None). The training script
@@ -134,15 +149,26 @@ class PPOController(PolicyController):
 
     name = "ppo"
 
-    def __init__(self, path: str | Path, algo: str = "PPO", device: str = "cpu") -> None:
+    def __init__(self, path: str | Path, algo: str | None = None, device: str = "cpu") -> None:
         Controller.__init__(self)
-        import stable_baselines3 as sb3
+        import importlib
 
         self.path = Path(path)
         self.model_path, self.stats_path = find_policy_files(path)
-        klass = getattr(sb3, algo, None)
+        config = _read_config((self.path if self.path.is_dir() else self.model_path.parent) / "config.yaml")
+        if algo is None:   # the training script's resolved config names it (SAC runs of agents/train_ppo.py)
+            algo = str(((config or {}).get("hyperparameters") or {}).get("algo") or "PPO")
+        klass = None
+        for module in ("stable_baselines3", "sb3_contrib"):
+            try:
+                klass = getattr(importlib.import_module(module), algo, None)
+            except ImportError:
+                continue
+            if klass is not None:
+                break
         if klass is None:
             raise ValueError(f"unknown stable-baselines3 algorithm {algo!r}")
+        self.algo = algo
         try:
             self.model = klass.load(str(self.model_path), device=device)
         except Exception as exc:  # noqa: BLE001 - corrupt or foreign file: one-line user error
@@ -162,17 +188,8 @@ class PPOController(PolicyController):
             if not hasattr(self.normalizer, "normalize_obs"):
                 raise ValueError(f"{str(self.stats_path)!r} does not hold VecNormalize statistics")
 
-        self.train_env_kwargs: dict[str, Any] | None = None
-        cfg = (self.path if self.path.is_dir() else self.model_path.parent) / "config.yaml"
-        if cfg.is_file():
-            try:
-                import yaml
-
-                data = yaml.safe_load(cfg.read_text())
-                kw = data.get("env_kwargs") if isinstance(data, dict) else None
-                self.train_env_kwargs = dict(kw) if isinstance(kw, dict) else None
-            except Exception:  # noqa: BLE001 - an unreadable config only loses the warning
-                self.train_env_kwargs = None
+        kw = (config or {}).get("env_kwargs")
+        self.train_env_kwargs: dict[str, Any] | None = dict(kw) if isinstance(kw, dict) else None
 
     def interface_kwargs(self) -> dict[str, Any]:
         """The env arguments that define the policy's interface, from the training config:
