@@ -60,9 +60,7 @@ def _rhs_shift(t, z, i, th, kin, fm, fo, coriolis, relax):
     """z = (T, xi, q, q', [theta_v]) with the stress-shifted kinetics (module docstring)."""
     T, xi = z[0], z[1]
     y = z[2:]
-    r = fm.r
-    exc = r[0] * y[0] + r[1] * (y[1] - y[0]) + r[2] * (y[2] - y[1])
-    F = S.tendon_1(exc, xi, fo)[0]
+    F = S.tendon_1(S.fg.excursion_1(y[0], y[1] - y[0], y[2] - y[1], fm.r), xi, fo)[0]
     kA, kM = kin.dTA_dF[0], kin.dTM_dF[0]
     As, Af, Ms, Mf = thermal.shifted_1(kin, 0, kA * F, kM * F)
     mc, mL = th.mc[0], th.mL[0]

@@ -229,17 +229,43 @@ def test_cho_rejects_bad_input(which, override, name):
         fn(**args)
 
 
-# ---- two-state mix and doubled-back coil (SPEC §3.3) -------------------------------
+# ---- two-state mix and doubled-back coil (docs/model.md §3.3) ----------------------
 
 def test_two_state_force():
-    assert two_state_force_N(1.0, 10.0, 2.0) == 10.0
-    assert two_state_force_N(0.0, 10.0, 2.0) == 2.0
-    assert two_state_force_N(0.25, 10.0, 2.0) == pytest.approx(4.0)
-    assert two_state_force_N(0.5, -3.0, 1.0) == 0.0  # clamp: a tendon cannot push
-    out = two_state_force_N(np.array([0.0, 0.5, 1.0]), np.array([10.0, 10.0, 10.0]), 2.0)
-    np.testing.assert_allclose(out, [2.0, 6.0, 10.0])
+    """F = max(0, xi k delta + (1 - xi) F_M) with the measured austenite line k delta
+    (k = 256.54 N/m: 12.827 N at 50 mm), by hand."""
+    assert two_state_force_N(0.05, 1.0, K, 2.0) == pytest.approx(12.827, abs=1e-12)
+    assert two_state_force_N(0.05, 0.0, K, 2.0) == 2.0
+    assert two_state_force_N(0.05, 0.25, K, 2.0) == pytest.approx(0.25 * 12.827 + 0.75 * 2.0, abs=1e-12)
+    assert two_state_force_N(-0.02, 0.5, K, 1.0) == 0.0  # -2.5654 + 0.5 N: clamp, a tendon cannot push
+    out = two_state_force_N(0.05, np.array([0.0, 0.5, 1.0]), K, 2.0)
+    np.testing.assert_allclose(out, [2.0, 7.4135, 12.827], rtol=1e-12)
     with pytest.raises(ValueError, match="xi"):
-        two_state_force_N(-0.1, 10.0, 2.0)
+        two_state_force_N(0.05, -0.1, K, 2.0)
+    with pytest.raises(ValueError, match="k_N_m"):
+        two_state_force_N(0.05, 0.5, 0.0, 2.0)
+
+
+@pytest.mark.parametrize("preset", ["thesis", "default"])
+def test_array_forms_are_the_law_the_env_runs(preset):
+    """The array forms wrap the compiled leaves of the simulator's force law: bit for bit
+    the force of ``system.tendon_force`` (thesis law on `thesis`, two-state law with the
+    tabulated martensite curve F_M = F(delta, xi = 0) on `default`)."""
+    from sma_grip_env import system as S
+    from sma_grip_env.params import PRESETS
+
+    model = S.build_model(PRESETS[preset].params)
+    fo = model.force
+    delta = np.linspace(0.0, 0.12, 61)[:, None]
+    xi = np.array([0.0, 0.3, 0.77, 1.0])
+    F_env = S.tendon_force(delta, xi, model)[0]
+    if preset == "thesis":
+        F = thesis_force_N(delta, xi, fo.k, fo.delta_max)
+    else:
+        F = two_state_force_N(delta, xi, fo.k, S.tendon_force(delta, 0.0, model)[0])
+    assert F.shape == (61, 4)
+    np.testing.assert_array_equal(F, F_env)
+    assert np.max(F_env[:, -1]) == pytest.approx(fo.k * 0.12, rel=1e-12)  # xi = 1: the line k delta
 
 
 def test_doubled_back_coil():

@@ -238,6 +238,30 @@ def test_compiled_and_array_forms_agree():
         np.testing.assert_array_equal(fg.gravity_torque(q, fm)[k], fg.gravity_1(q[k], fm))
 
 
+@pytest.mark.parametrize("preset", ["thesis", "default"])
+def test_running_ode_is_the_tested_lagrangian(preset):
+    """The finger ODE the simulator integrates (``finger_rhs``) is M(q) q'' = Q_tendon
+    - K_abs q - B q' - c(q, q') - g(q) (eq. 4.36) with the array forms of M, c, g that the
+    Lagrangian and energy tests above check (all from the same compiled entries), to
+    round-off; and it uses the excursion of ``tendon_excursion`` (eq. 4.49-4.50). Relaxation
+    and contact off (their terms are tested in test_fidelity)."""
+    from sma_grip_env.params import PRESETS
+
+    p = PRESETS[preset].params
+    fp = dataclasses.replace(p.finger, relax_stiffness_ratio=0.0, contact_stiffness_Nm_per_rad=0.0)
+    model = S.build_model(dataclasses.replace(p, finger=fp))
+    fm = model.finger
+    rng = np.random.default_rng(5)
+    for q, qd, xi in zip(rng.uniform(-1.5, 1.5, (4, 3)), rng.uniform(-20, 20, (4, 3)), (0.0, 0.4, 0.8, 1.0)):
+        y = np.concatenate([q, qd])
+        a = S.finger_rhs(0.0, y, xi, xi, 0.0, 1.0, fm, model.force, True, False)[3:6]
+        F = S.tendon(fg.tendon_excursion(fg.theta_from_q(q), fm), xi, model)[0]
+        rhs = (fg.tendon_generalized_force(F, fm) - fm.K_abs @ q - fm.B @ qd - fg.coriolis(q, qd, fm)
+               - fg.gravity_torque(q, fm))
+        np.testing.assert_allclose(a, np.linalg.solve(fg.mass_matrix(q, fm), rhs), rtol=1e-10, atol=1e-9)
+        assert np.max(np.abs(fg.coriolis(q, qd, fm))) > 1e-4  # the velocity terms are in play
+
+
 def test_energy_conserved_undamped_unforced_chain():
     """SPEC §6 / §2: the undamped (alpha = beta = 0), unforced chain with gravity conserves
     kinetic + potential energy. Large deflection (40, 50, 30) deg, fast initial velocities,

@@ -112,20 +112,13 @@ def _enthalpy_substeps(th, kin, T, xi, cur, dt, n_sub):
     per_env = th.T_amb.shape[0] > 1
     oT = np.empty(B)
     ox = np.empty(B)
-    oJ = np.zeros(B)
-    oC = np.zeros(B)
-    oL = np.zeros(B)
+    oJ = np.empty(B)
+    oC = np.empty(B)
+    oL = np.empty(B)
     for e in range(B):
         p = e if per_env else 0
-        Te, xe = T[e], xi[e]
-        for _ in range(n_sub):
-            T1, x1, dJ, dC, dL = thermal.enthalpy_step_1(th, kin, p, Te, xe, cur[e], h)
-            oJ[e] += dJ
-            oC[e] += dC
-            oL[e] += dL
-            Te, xe = T1, x1
-        oT[e] = Te
-        ox[e] = xe
+        oT[e], ox[e], oJ[e], oC[e], oL[e] = thermal.substeps_1(th, kin, p, T[e], xi[e], cur[e], h, n_sub, 0.0, 0.0,
+                                                              False)
     return oT, ox, oJ, oC, oL
 
 

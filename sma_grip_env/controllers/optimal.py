@@ -75,7 +75,6 @@ import numpy as np
 from .. import system as S
 from ..envs import task as tk
 from ..params import KELVIN_OFFSET
-from ..physics import kinetics as kn
 from ..physics import thermal
 from ..physics._jit import njit
 from .base import OBS_T_C, OBS_XI, OPENING, Controller
@@ -104,18 +103,7 @@ def _thermal_next_1(th, kin, T, xi, i, h, n_sub, linear, F):
     the tendon force F held over the step (docs/model.md §3.2; the kernel updates F each
     sub-step, so with a shift this is the regulation's estimate, and every candidate is then
     simulated exactly)."""
-    sA = kin.dTA_dF[0] * F
-    sM = kin.dTM_dF[0] * F
-    for _ in range(n_sub):
-        if linear:
-            T1 = thermal.closed_form_1(th, 0, T, i, h)
-            As, Af, Ms, Mf = thermal.shifted_1(kin, 0, sA, sM)
-            x1 = kn.update_xi_1(xi, T1, As, Af, Ms, Mf)
-        else:
-            T1, x1, _, _, _ = thermal.enthalpy_step_1(th, kin, 0, T, xi, i, h, sA, sM)
-        T = T1
-        xi = x1
-    return T
+    return thermal.substeps_1(th, kin, 0, T, xi, i, h, n_sub, kin.dTA_dF[0] * F, kin.dTM_dF[0] * F, linear)[0]
 
 
 @njit

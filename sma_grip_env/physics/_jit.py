@@ -45,3 +45,7 @@ njit_inline = nb.njit(cache=True, nogil=True, inline="always", error_model="nump
 # ``prange`` over numba's threads.
 njit_parallel = nb.njit(cache=True, nogil=True, parallel=True, error_model="numpy")
 prange = nb.prange
+
+# Array forms of compiled scalar leaves: a numpy ufunc built from the leaf (broadcasting,
+# any shape), compiled for the argument types on first call and cached.
+vectorize = nb.vectorize(cache=True)

@@ -1,6 +1,10 @@
-"""SMA coil force laws (thesis eq. 3.1–3.5 and 4.46–4.48, SPEC §3.3).
+"""SMA coil force laws (thesis eq. 3.1–3.5 and 4.46–4.48, docs/model.md §3.3).
 
-Pure functions that broadcast over arrays (a leading batch axis works everywhere).
+Pure functions that broadcast over arrays (a leading batch axis works everywhere). The laws
+the env runs are compiled scalar leaves (``*_1``: :func:`thesis_force_1`,
+:func:`two_state_force_1`, :func:`table_force_1`); their array forms
+(:func:`thesis_force_N`, :func:`two_state_force_N`) are vectorized wrappers of the same
+leaves.
 ``delta_m`` is the coil stretch measured from the trained (austenite, alpha = alpha_i)
 length; every "coil" function describes one coil of ``n`` active loops. The as-built
 actuator is doubled back around the tendon mount (section 3.1.3), so each half (n = 34
@@ -18,7 +22,11 @@ austenite line is the ``gamma_L = 0`` (or ``xi_d = 0``) case of the martensite l
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
+
+from ._jit import njit_inline, vectorize
 
 __all__ = [
     "check_positive",
@@ -34,6 +42,9 @@ __all__ = [
     "cho_martensite_force_N",
     "two_state_force_N",
     "doubled_back_force_N",
+    "thesis_force_1",
+    "two_state_force_1",
+    "table_force_1",
 ]
 
 _BISECTION_STEPS = 60  # halves [0, 1] to 2**-60 < 1e-18: below float64 resolution of xi_d
@@ -60,20 +71,38 @@ def _check_geometry(d_m, D_m, n, alpha_i_rad, nu):
     check_interval("nu", nu, -0.999, 0.5)
 
 
+@njit_inline
+def thesis_force_1(delta, xi, k, delta_max):
+    """Thesis linear force law, eq. 4.46–4.48, clamped at zero (the compiled leaf the env runs).
+
+    F = xi F_Au - k (delta_max - delta) with F_Au = k delta_max (eq. 4.48). Returns
+    (F, dF/d(delta), dF/d(xi)); all three are 0 where the law would push.
+    """
+    raw = xi * k * delta_max - k * (delta_max - delta)
+    if raw > 0.0:
+        return raw, k, k * delta_max
+    return 0.0, 0.0, 0.0
+
+
+@vectorize
+def _thesis_force_u(delta, xi, k, delta_max):
+    return thesis_force_1(delta, xi, k, delta_max)[0]
+
+
 def thesis_force_N(delta_m, xi, k_N_m, delta_max_m):
-    """Thesis linear force law, eq. 4.46–4.48, clamped at zero.
+    """Array form of :func:`thesis_force_1` (eq. 4.46–4.48), checked and broadcast.
 
     F = xi F_Au - k (delta_max - delta) with F_Au = k delta_max (eq. 4.48: 23.0886 N at
-    delta_max = 90 mm, k = 256.54 N/m). **Deviation (SPEC §3.3):** a tendon cannot push,
-    so F = max(F, 0).
+    delta_max = 90 mm, k = 256.54 N/m). **Deviation (docs/model.md §3.3):** a tendon cannot
+    push, so F = max(F, 0).
 
     >>> round(float(thesis_force_N(0.09, 1.0, 256.54, 0.09)), 4)
     23.0886
     """
     check_interval("xi", xi, 0.0, 1.0)
     check_positive(k_N_m=k_N_m, delta_max_m=delta_max_m)
-    delta = np.asarray(delta_m, dtype=float)
-    return np.maximum(0.0, k_N_m * (np.asarray(xi) * delta_max_m - (delta_max_m - delta)))
+    return _thesis_force_u(np.asarray(delta_m, dtype=float), np.asarray(xi, dtype=float), float(k_N_m),
+                           float(delta_max_m))
 
 
 def pitch_angle_rad(delta_m, n, D_m, alpha_i_rad):
@@ -187,11 +216,43 @@ def cho_martensite_force_N(delta_m, d_m, D_m, n, alpha_i_rad, G_M_Pa, nu, gamma_
     return force_from_stress_N(tau, d_m, D_m)
 
 
-def two_state_force_N(xi, F_A_N, F_M_N):
-    """Two-state force mixed by austenite fraction: max(0, xi F_A + (1 - xi) F_M) (SPEC §3.3)."""
+@njit_inline
+def table_force_1(delta, grid0, dgrid, table):
+    """Force of a curve tabulated on the uniform grid grid0 + j dgrid, by linear
+    interpolation (extrapolating the end segments); returns (F, dF/d(delta))."""
+    u = (delta - grid0) / dgrid
+    n = table.shape[0]
+    j = int(math.floor(u))
+    j = min(max(j, 0), n - 2)
+    slope = (table[j + 1] - table[j]) / dgrid
+    return table[j] + (delta - grid0 - j * dgrid) * slope, slope
+
+
+@njit_inline
+def two_state_force_1(delta, xi, k, F_M, dF_M):
+    """Two-state law mixed by austenite fraction, with the linear austenite line k delta
+    (docs/model.md §3.3; the compiled leaf the env runs): F = max(0, xi k delta + (1 - xi)
+    F_M(delta)), F_M the martensite force and dF_M its slope at delta. Returns
+    (F, dF/d(delta), dF/d(xi)); all three are 0 where the law would push.
+    """
+    raw = xi * k * delta + (1.0 - xi) * F_M
+    if raw > 0.0:
+        return raw, xi * k + (1.0 - xi) * dF_M, k * delta - F_M
+    return 0.0, 0.0, 0.0
+
+
+@vectorize
+def _two_state_force_u(delta, xi, k, F_M):
+    return two_state_force_1(delta, xi, k, F_M, 0.0)[0]
+
+
+def two_state_force_N(delta_m, xi, k_N_m, F_M_N):
+    """Array form of :func:`two_state_force_1`: max(0, xi k delta + (1 - xi) F_M), checked
+    and broadcast (docs/model.md §3.3)."""
     check_interval("xi", xi, 0.0, 1.0)
-    xi = np.asarray(xi, dtype=float)
-    return np.maximum(0.0, xi * np.asarray(F_A_N, dtype=float) + (1.0 - xi) * np.asarray(F_M_N, dtype=float))
+    check_positive(k_N_m=k_N_m)
+    return _two_state_force_u(np.asarray(delta_m, dtype=float), np.asarray(xi, dtype=float), float(k_N_m),
+                              np.asarray(F_M_N, dtype=float))
 
 
 def doubled_back_force_N(half_force_N):

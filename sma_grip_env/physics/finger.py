@@ -175,9 +175,19 @@ def jacobian(theta, fm: FingerModel):
     return np.stack([sx, cy, ones], axis=-2)
 
 
+@njit_inline
+def excursion_1(theta0, theta1, theta2, r):
+    """Tendon pulled in, Delta(theta) = sum_i r_i theta_i (docs/model.md §2.4), for the relative
+    joint angles of one finger (from absolute link angles: ``excursion_1(q0, q1 - q0, q2 - q1, r)``).
+    The compiled code calls it; :func:`tendon_excursion` is its array form."""
+    return r[0] * theta0 + r[1] * theta1 + r[2] * theta2
+
+
 def tendon_excursion(theta, fm: FingerModel):
-    """Tendon pulled in, Delta(theta) = sum_i r_i theta_i (SPEC §2)."""
-    return np.sum(fm.r * theta, axis=-1)
+    """Array form of :func:`excursion_1` (theta of shape (..., 3)): the same expression,
+    evaluated by numpy."""
+    t = np.asarray(theta, dtype=float)
+    return excursion_1.py_func(t[..., 0], t[..., 1], t[..., 2], np.asarray(fm.r, dtype=float))
 
 
 # ---------------------------------------------------------------- dynamics
@@ -204,23 +214,37 @@ def mass_matrix_1(q, fm):
     return M
 
 
+@njit_inline
+def coriolis_entries(q0, q1, q2, v0, v1, v2, fm):
+    """c(q, q') of :func:`coriolis_1` as a 3-tuple: c_j = sum_k mu_jk sin(q_j - q_k) q'_k^2
+    written out (sin is odd, exactly so in IEEE libms: sin(q_k - q_j) = -sin(q_j - q_k)).
+    The finger ODE subtracts it; :func:`coriolis` is its array form."""
+    mu = fm.mu
+    s01, s02, s12 = math.sin(q0 - q1), math.sin(q0 - q2), math.sin(q1 - q2)
+    return (mu[0][1] * s01 * v1 * v1 + mu[0][2] * s02 * v2 * v2,
+            -mu[1][0] * s01 * v0 * v0 + mu[1][2] * s12 * v2 * v2,
+            -mu[2][0] * s02 * v0 * v0 - mu[2][1] * s12 * v1 * v1)
+
+
+@njit_inline
+def gravity_entries(q0, q1, q2, fm):
+    """g(q) of :func:`gravity_1` as a 3-tuple: g_j = dU_g/dq_j = g cos(q_j) sum_i m_i a_ij."""
+    return fm.grav[0] * math.cos(q0), fm.grav[1] * math.cos(q1), fm.grav[2] * math.cos(q2)
+
+
 @njit
 def coriolis_1(q, qd, fm):
-    """c_j = sum_k mu_jk sin(q_j - q_k) q'_k^2 (centripetal terms of the absolute-angle chain)."""
-    c = np.zeros(3)
-    for j in range(3):
-        for k in range(3):
-            c[j] += fm.mu[j][k] * math.sin(q[j] - q[k]) * qd[k] * qd[k]
-    return c
+    """c(q, q') (centripetal terms of the absolute-angle chain) of one finger as an array
+    (:func:`coriolis_entries`)."""
+    c = coriolis_entries(q[0], q[1], q[2], qd[0], qd[1], qd[2], fm)
+    return np.array([c[0], c[1], c[2]])
 
 
 @njit
 def gravity_1(q, fm):
-    """g_j = dU_g/dq_j = g cos(q_j) sum_i m_i a_ij."""
-    g = np.empty(3)
-    for j in range(3):
-        g[j] = fm.grav[j] * math.cos(q[j])
-    return g
+    """g(q) of one finger as an array (:func:`gravity_entries`)."""
+    g = gravity_entries(q[0], q[1], q[2], fm)
+    return np.array([g[0], g[1], g[2]])
 
 
 MAXWELL_FLOW_CAP = 30.0  # |(theta - theta_v) / phi| is capped here (sinh(30) ~ 5e12: flow is instant)
@@ -377,9 +401,9 @@ def static_equilibrium_status_1(force_fn, fargs, theta0, fm, tol=1e-12, max_iter
         q0 = theta[0]
         q1 = q0 + theta[1]
         q2 = q1 + theta[2]
-        s = (fm.grav[0] * math.cos(q0), fm.grav[1] * math.cos(q1), fm.grav[2] * math.cos(q2))
+        s = gravity_entries(q0, q1, q2, fm)
         ds = (-fm.grav[0] * math.sin(q0), -fm.grav[1] * math.sin(q1), -fm.grav[2] * math.sin(q2))
-        exc = fm.r[0] * theta[0] + fm.r[1] * theta[1] + fm.r[2] * theta[2]
+        exc = excursion_1(theta[0], theta[1], theta[2], fm.r)
         F, dF = force_fn(exc, *fargs)
         for i in range(3):
             # d U_g / d theta_i = sum_{j >= i} g_j(q_j)

@@ -267,6 +267,37 @@ def enthalpy_step_1(th, kin, e, T, xi, i, h, sA=0.0, sM=0.0):
 
 
 # ------------------------------------------------------------------ array forms (analysis, tests)
+@njit_inline
+def substep_1(th, kin, e, T, xi, i, h, sA, sM, linear):
+    """One thermal sub-step at constant current i, the kinetics with it: the exact closed
+    form (``linear``: R, h constant and no latent heat; xi by the hysteretic update at the
+    new T) or :func:`enthalpy_step_1`. ``sA`` / ``sM`` (K) shift As, Af / Ms, Mf (the stress
+    shift of docs/model.md §3.2, frozen over the sub-step). Returns (T, xi, joule_J,
+    convected_J, latent_J); on the closed-form path joule = i^2 R h and the convected and
+    latent terms are 0 (not accounted there)."""
+    if linear:
+        T1 = closed_form_1(th, e, T, i, h)
+        As, Af, Ms, Mf = shifted_1(kin, e, sA, sM)
+        return T1, kn.update_xi_1(xi, T1, As, Af, Ms, Mf), i * i * th.R_const[e] * h, 0.0, 0.0
+    return enthalpy_step_1(th, kin, e, T, xi, i, h, sA, sM)
+
+
+@njit_inline
+def substeps_1(th, kin, e, T, xi, i, h, n_sub, sA, sM, linear):
+    """``n_sub`` thermal sub-steps of :func:`substep_1` (the thermal half of one control step
+    of the kernel, with the stress shift held over the step); returns (T, xi, joule_J,
+    convected_J, latent_J), the energy terms summed over the sub-steps."""
+    J = 0.0
+    C = 0.0
+    L = 0.0
+    for _ in range(n_sub):
+        T, xi, dJ, dC, dL = substep_1(th, kin, e, T, xi, i, h, sA, sM, linear)
+        J += dJ
+        C += dC
+        L += dL
+    return T, xi, J, C, L
+
+
 @njit
 def _map_T(th, out, T, which, xi):
     for e in range(T.shape[0]):

@@ -1,0 +1,190 @@
+"""The finger ODE driven by the tendon (docs/model.md §2.5, §2.8, §2.10, §5.3).
+
+y = (q, q', [theta_v]): the absolute link angles, their rates and, with the flexure
+relaxation on, the internal angles of the standard-linear-solid flexures. :func:`finger_rhs`
+is dy/dt with the austenite fraction linear over a sub-step (the splitting of
+docs/model.md §5.1), :func:`finger_jac` the stiff part of its Jacobian and
+:func:`finger_dfdt` its explicit time derivative: the three functions the integrators of
+:mod:`sma_grip_env.integrators` take. The terms are the compiled leaves of
+:mod:`~sma_grip_env.physics.finger` (M, c, g, the contact stops, the Maxwell rate, the
+excursion) and the force law of :mod:`~sma_grip_env.physics.tendon`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from . import finger as fg
+from . import tendon as td
+from ._jit import njit, njit_inline
+
+
+@njit_inline
+def _solve3(M, b0, b1, b2):
+    """x = M^-1 b for a 3x3 M given as a row-order 9-tuple (Cramer's rule; M is the SPD
+    mass matrix of :func:`physics.finger.mass_matrix_entries`)."""
+    a, b, c, d, e, f, g, h, i = M
+    A = e * i - f * h
+    B = f * g - d * i
+    C = d * h - e * g
+    det = a * A + b * B + c * C
+    x0 = (b0 * A + b * (f * b2 - b1 * i) + c * (b1 * h - e * b2)) / det
+    x1 = (a * (b1 * i - f * b2) + b0 * B + c * (d * b2 - b1 * g)) / det
+    x2 = (a * (e * b2 - b1 * h) + b * (b1 * g - d * b2) + b0 * C) / det
+    return x0, x1, x2
+
+
+@njit_inline
+def _contact_1(theta, theta_dot, i, fm):
+    """Contact torque of joint i with its stiffness-proportional damping (Rayleigh beta on
+    the stop's tangent stiffness: dissipative only; docs/model.md §2.10)."""
+    tc, kc = fg.contact_torque_1(theta, fm.theta_c[i], fm.k_c, fm.w_c)
+    return tc + fm.beta_c * kc * theta_dot
+
+
+@njit
+def finger_rhs(t, y, xi_a, xi_b, t_a, h, fm, fo, coriolis, relax):
+    """dy/dt of y = (q, q', [theta_v]) (eq. 4.36 + SLS flexures), xi linear over [t_a, t_a + h].
+
+    M(q) q'' = A^T tau - K_abs q - B q' - g(q) - c(q, q'), tau = r F - K_relax (theta - theta_v)
+    - tau_c(theta, theta') (the contact stops, :func:`_contact_1`);
+    theta_v' = (theta - theta_v) / tau_relax, or the Eyring flow law of
+    :func:`physics.finger.maxwell_rate_1` when the preset sets a flow angle.
+    """
+    xi = xi_a + (t - t_a) / h * (xi_b - xi_a)
+    q0, q1, q2 = y[0], y[1], y[2]
+    v0, v1, v2 = y[3], y[4], y[5]
+    th0, th1, th2 = q0, q1 - q0, q2 - q1
+    F = td.tendon_1(fg.excursion_1(th0, th1, th2, fm.r), xi, fo)[0]
+    t0, t1, t2 = fm.r[0] * F, fm.r[1] * F, fm.r[2] * F
+    if relax:
+        t0 -= fm.K_relax[0] * (th0 - y[6])
+        t1 -= fm.K_relax[1] * (th1 - y[7])
+        t2 -= fm.K_relax[2] * (th2 - y[8])
+    if fm.k_c > 0.0:
+        t0 -= _contact_1(th0, v0, 0, fm)
+        t1 -= _contact_1(th1, v1 - v0, 1, fm)
+        t2 -= _contact_1(th2, v2 - v1, 2, fm)
+    Ka, Bd = fm.K_abs, fm.B
+    g0, g1, g2 = fg.gravity_entries(q0, q1, q2, fm)
+    r0 = t0 - t1 - (Ka[0][0] * q0 + Ka[0][1] * q1 + Ka[0][2] * q2) - (Bd[0][0] * v0 + Bd[0][1] * v1 + Bd[0][2] * v2) \
+        - g0
+    r1 = t1 - t2 - (Ka[1][0] * q0 + Ka[1][1] * q1 + Ka[1][2] * q2) - (Bd[1][0] * v0 + Bd[1][1] * v1 + Bd[1][2] * v2) \
+        - g1
+    r2 = t2 - (Ka[2][0] * q0 + Ka[2][1] * q1 + Ka[2][2] * q2) - (Bd[2][0] * v0 + Bd[2][1] * v1 + Bd[2][2] * v2) \
+        - g2
+    if coriolis:
+        c0, c1, c2 = fg.coriolis_entries(q0, q1, q2, v0, v1, v2, fm)
+        r0 -= c0
+        r1 -= c1
+        r2 -= c2
+    a0, a1, a2 = _solve3(fg.mass_matrix_entries(q0, q1, q2, fm), r0, r1, r2)
+    out = np.empty(y.shape[0])
+    out[0], out[1], out[2] = v0, v1, v2
+    out[3], out[4], out[5] = a0, a1, a2
+    if relax:
+        if fm.flow_angle > 0.0:
+            out[6] = fg.maxwell_rate_1(th0 - y[6], fm.tau_relax, fm.flow_angle)[0]
+            out[7] = fg.maxwell_rate_1(th1 - y[7], fm.tau_relax, fm.flow_angle)[0]
+            out[8] = fg.maxwell_rate_1(th2 - y[8], fm.tau_relax, fm.flow_angle)[0]
+        else:
+            out[6] = (th0 - y[6]) / fm.tau_relax
+            out[7] = (th1 - y[7]) / fm.tau_relax
+            out[8] = (th2 - y[8]) / fm.tau_relax
+    return out
+
+
+@njit_inline
+def _add_tridiag(M9, k, s):
+    """M + s A^T diag(k) A for a row-order 9-tuple M (A = d theta / d q)."""
+    return (M9[0] + s * (k[0] + k[1]), M9[1] - s * k[1], M9[2],
+            M9[3] - s * k[1], M9[4] + s * (k[1] + k[2]), M9[5] - s * k[2],
+            M9[6], M9[7] - s * k[2], M9[8] + s * k[2])
+
+
+@njit
+def finger_jac(t, y, xi_a, xi_b, t_a, h, fm, fo, coriolis, relax):
+    """Approximate Jacobian of :func:`finger_rhs`: the stiff linear part (flexure, tendon and
+    damping terms at the current M(q)); gravity and Coriolis derivatives are omitted.
+    ROS2 is a W-method, so its order does not depend on this approximation.
+
+    With A = d theta/d q and s = A^T r: d q''/d q = -M^-1 (K_abs + A^T diag(K_relax) A
+    + dF/d delta s s^T), d q''/d q' = -M^-1 B.
+    """
+    xi = xi_a + (t - t_a) / h * (xi_b - xi_a)
+    n = y.shape[0]
+    q = y[0:3]
+    dF = -td.tendon_1(fg.excursion_1(q[0], q[1] - q[0], q[2] - q[1], fm.r), xi, fo)[1]
+    sv = (fm.r[0] - fm.r[1], fm.r[1] - fm.r[2], fm.r[2])
+    Kr = fm.K_relax
+    if fm.k_c > 0.0:
+        # the stops' tangent stiffness adds to the Maxwell branch's place in Kq (same A^T diag A
+        # shape); their damping beta_c k_c to B below
+        kc0 = fg.contact_torque_1(q[0], fm.theta_c[0], fm.k_c, fm.w_c)[1]
+        kc1 = fg.contact_torque_1(q[1] - q[0], fm.theta_c[1], fm.k_c, fm.w_c)[1]
+        kc2 = fg.contact_torque_1(q[2] - q[1], fm.theta_c[2], fm.k_c, fm.w_c)[1]
+    else:
+        kc0 = kc1 = kc2 = 0.0
+    Kc = (kc0, kc1, kc2)
+    Ka = fm.K_abs
+    # Kq = K_abs + dF s s^T + A^T diag(Kr) A, the last tridiagonal:
+    # (Kr0 + Kr1, -Kr1, 0; -Kr1, Kr1 + Kr2, -Kr2; 0, -Kr2, Kr2)
+    Kq = ((Ka[0][0] + dF * sv[0] * sv[0]) + (Kr[0] + Kr[1]), (Ka[0][1] + dF * sv[0] * sv[1]) - Kr[1],
+          Ka[0][2] + dF * sv[0] * sv[2],
+          (Ka[1][0] + dF * sv[1] * sv[0]) - Kr[1], (Ka[1][1] + dF * sv[1] * sv[1]) + (Kr[1] + Kr[2]),
+          (Ka[1][2] + dF * sv[1] * sv[2]) - Kr[2],
+          Ka[2][0] + dF * sv[2] * sv[0], (Ka[2][1] + dF * sv[2] * sv[1]) - Kr[2],
+          (Ka[2][2] + dF * sv[2] * sv[2]) + Kr[2])
+    B0 = fm.B
+    Bd = (B0[0][0], B0[0][1], B0[0][2], B0[1][0], B0[1][1], B0[1][2], B0[2][0], B0[2][1], B0[2][2])
+    if fm.k_c > 0.0:
+        Kq = _add_tridiag(Kq, Kc, 1.0)
+        Bd = _add_tridiag(Bd, Kc, fm.beta_c)
+    Minv = fg.inv3_entries(fg.mass_matrix_entries(q[0], q[1], q[2], fm))
+    J = np.zeros((n, n))
+    for i in range(3):
+        J[i, 3 + i] = 1.0
+        for k in range(3):
+            a = 0.0
+            b = 0.0
+            for j in range(3):
+                a += Minv[3 * i + j] * Kq[3 * j + k]
+                b += Minv[3 * i + j] * Bd[3 * j + k]
+            J[3 + i, k] = -a
+            J[3 + i, 3 + k] = -b
+    if relax:
+        # d q''/d theta_v = M^-1 A^T diag(Kr); A^T diag(Kr) = (Kr0, -Kr1, 0; 0, Kr1, -Kr2; 0, 0, Kr2)
+        for i in range(3):
+            J[3 + i, 6] = Minv[3 * i] * Kr[0]
+            J[3 + i, 7] = -Minv[3 * i] * Kr[1] + Minv[3 * i + 1] * Kr[1]
+            J[3 + i, 8] = -Minv[3 * i + 1] * Kr[2] + Minv[3 * i + 2] * Kr[2]
+        # theta_v' = g(A q - theta_v), g' = 1 / tau (linear dashpot) or cosh(...) / tau (Eyring)
+        if fm.flow_angle > 0.0:
+            th0, th1, th2 = q[0], q[1] - q[0], q[2] - q[1]
+            g0 = fg.maxwell_rate_1(th0 - y[6], fm.tau_relax, fm.flow_angle)[1]
+            g1 = fg.maxwell_rate_1(th1 - y[7], fm.tau_relax, fm.flow_angle)[1]
+            g2 = fg.maxwell_rate_1(th2 - y[8], fm.tau_relax, fm.flow_angle)[1]
+        else:
+            g0 = g1 = g2 = 1.0 / fm.tau_relax
+        J[6, 0] = g0
+        J[7, 0] = -g1
+        J[7, 1] = g1
+        J[8, 1] = -g2
+        J[8, 2] = g2
+        J[6, 6] = -g0
+        J[7, 7] = -g1
+        J[8, 8] = -g2
+    return J
+
+
+@njit
+def finger_dfdt(t, y, xi_a, xi_b, t_a, h, fm, fo, coriolis, relax):
+    """Explicit time derivative of :func:`finger_rhs`: (dq''/dxi) (xi_b - xi_a) / h."""
+    xi = xi_a + (t - t_a) / h * (xi_b - xi_a)
+    q = y[0:3]
+    dF_dxi = td.tendon_1(fg.excursion_1(q[0], q[1] - q[0], q[2] - q[1], fm.r), xi, fo)[2]
+    dF = dF_dxi * (xi_b - xi_a) / h
+    out = np.zeros(y.shape[0])
+    out[3], out[4], out[5] = _solve3(fg.mass_matrix_entries(q[0], q[1], q[2], fm), (fm.r[0] - fm.r[1]) * dF, (fm.r[1] - fm.r[2]) * dF,
+                                     fm.r[2] * dF)
+    return out
