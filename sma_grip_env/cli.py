@@ -233,27 +233,16 @@ def _plot_format(path: Path) -> str:
 
 def _plot_run(cols: dict, preset: Any, path: Path, fmt: str | None = None) -> None:
     """Stacked panels against time: current, temperature (+ As/Af/Ms/Mf), xi, force, angles."""
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    from .params import KELVIN_OFFSET
+    from .plotting import agg_figure, mark_transformation_temperatures
 
     t = cols["time_s"]
-    fig = Figure(figsize=(9, 11), layout="constrained")
-    FigureCanvasAgg(fig)  # Agg: renders off-screen, no display, no pyplot global state
+    fig = agg_figure((9, 11))
     axes = fig.subplots(5, 1, sharex=True)
     axes[0].plot(t, cols["current_A"], drawstyle="steps-post")
     axes[0].set_ylabel("current [A]")
 
     axes[1].plot(t, cols["temperature_C"], color="black", label="wire")
-    kin = preset.params.kinetics
-    marks: dict[float, list[str]] = {}
-    for name in ("As", "Af", "Ms", "Mf"):
-        marks.setdefault(round(getattr(kin, f"{name}_K") - KELVIN_OFFSET, 6), []).append(name)
-    styles = {"As": ("tab:orange", "--"), "Af": ("tab:red", "--"), "Ms": ("tab:blue", ":"), "Mf": ("tab:cyan", ":")}
-    for value, names in sorted(marks.items()):
-        color, ls = styles[names[0]]
-        axes[1].axhline(value, color=color, ls=ls, lw=1, label=f"{' = '.join(names)} = {value:g} °C")
+    mark_transformation_temperatures(axes[1], preset.params.kinetics)
     axes[1].set_ylabel("temperature [°C]")
     axes[1].legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize="small")
 

@@ -308,8 +308,7 @@ FILES = {"current": ("current_A",), "temperature": ("temperature_C",), "austenit
 def plot_traces(runs: Iterable[EvalRun], out_dir: str | Path, title: str = "") -> list[Path]:
     """First-episode traces of every run, one line per controller: an overview
     ``traces.png`` and one figure per quantity. T_max and As/Af/Ms/Mf are marked."""
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
+    from .plotting import agg_figure, mark_transformation_temperatures
 
     runs = [r for r in runs if r.trace is not None]
     out = Path(out_dir)
@@ -317,17 +316,12 @@ def plot_traces(runs: Iterable[EvalRun], out_dir: str | Path, title: str = "") -
     if not runs:
         return []
     task = runs[0].task
-    kin = task.preset.params.kinetics
-    marks: dict[float, list[str]] = {}
-    for nm in ("As", "Af", "Ms", "Mf"):
-        marks.setdefault(round(getattr(kin, f"{nm}_K") - KELVIN_OFFSET, 6), []).append(nm)
     T_max_C = task.T_max_K - KELVIN_OFFSET
     ok = [r for r in runs if all(episode_success(ep, task.config.n_cycles) for ep in r.episodes[:1])]
     t_end = max(r.trace["time_s"][-1] for r in (ok or runs))
 
     def draw(keys, path, height):
-        fig = Figure(figsize=(10, height), layout="constrained")
-        FigureCanvasAgg(fig)
+        fig = agg_figure((10, height))
         axes = np.atleast_1d(fig.subplots(len(keys), 1, sharex=True))
         labels = dict(PANELS)
         for ax, key in zip(axes, keys):
@@ -336,11 +330,7 @@ def plot_traces(runs: Iterable[EvalRun], out_dir: str | Path, title: str = "") -
                 ax.plot(r.trace["time_s"], r.trace[key], lw=1.2, label=r.name, **kw)
             if key == "temperature_C":
                 ax.axhline(T_max_C, color="black", lw=1.8, label=f"T_max = {T_max_C:g} °C")
-                styles = {"As": ("tab:orange", "--"), "Af": ("tab:red", "--"), "Ms": ("tab:blue", ":"),
-                          "Mf": ("tab:cyan", ":")}
-                for value, names in sorted(marks.items()):
-                    c, ls = styles[names[0]]
-                    ax.axhline(value, color=c, ls=ls, lw=1, label=f"{' = '.join(names)} = {value:g} °C")
+                mark_transformation_temperatures(ax, task.preset.params.kinetics)
             ax.set_ylabel(labels[key])
             ax.grid(True, alpha=0.3)
             ax.set_xlim(0, t_end * 1.02)
