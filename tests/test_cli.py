@@ -17,7 +17,7 @@ from sma_grip_env.params import PRESETS
 HEADER = ("time_s,current_A,temperature_C,austenite_fraction,theta1_deg,theta2_deg,theta3_deg,"
           "tendon_force_N,tendon_excursion_mm,tip_x_mm,tip_y_mm")
 
-# thesis Table 2.1, design 2 (15 N): F, H, w, H_r, offset 0, design angles of SPEC §2
+# thesis Table 2.1, design 2 (15 N): F, H, w, H_r, offset 0, design angles of docs/model.md §4.1
 DESIGN_2 = ["design", "--force", "15", "--height", "10", "--width", "15", "--hole-height", "9", "--offset", "0",
             "--angles", "86.66,106.68,76.66"]
 # thesis eq. 3.15-3.16 worked example (section 3.1.3)

@@ -1,7 +1,7 @@
 """Coil force laws: thesis eq. 4.46–4.48, Cho eq. 3.1–3.5, two-state mix and doubled-back coil.
 
 Numbers: Table 3.1 (G_A = 18.26 GPa, G_M = 6.98 GPa, nu = 0.33, gamma_L = 5 %,
-tau_Ms = 72.4 MPa, tau_Mf = 114 MPa); coil 2 (SPEC §3.1/3.3): d = 0.391 mm,
+tau_Ms = 72.4 MPa, tau_Mf = 114 MPa); coil 2 (docs/model.md §3.1, §3.3): d = 0.391 mm,
 D = 1.961 mm, alpha_i = 0.06 deg, 34 loops per half. Eq. 4.48: F_Au = 23.0886 N at
 delta_max = 90 mm, k = 256.54 N/m.
 """
@@ -124,7 +124,7 @@ def test_austenite_small_angle_spring_rate():
 
 def test_austenite_stiffens_at_large_pitch():
     """The geometric factor of eq. 3.1 grows with alpha_f: secant stiffness at 90 mm exceeds
-    the small-angle rate (why Cho over-predicts the measured 256.54 N/m per coil, SPEC §3.3)."""
+    the small-angle rate (why Cho over-predicts the measured 256.54 N/m per coil, docs/model.md §3.3)."""
     rate = G_A * D_WIRE**4 / (8 * D_COIL**3 * N_HALF) * np.cos(ALPHA_I) ** 3
     F = austenite(0.09)
     assert F / 0.09 > 1.05 * rate

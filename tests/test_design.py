@@ -1,7 +1,7 @@
 """Flexure design (thesis section 2.3, eq. 5.1, 5.3) and Cho coil design (section 3.1.2).
 
 Expected values are the thesis's printed numbers (Tables 2.1, 5.1, 3.1, eq. 3.13–3.16),
-SPEC §2 / §3.3, or hand-derived expressions written out here.
+docs/model.md §4.1 / §4.2, or hand-derived expressions written out here.
 """
 
 import numpy as np
@@ -20,14 +20,14 @@ from sma_grip_env.physics.coil import cho_austenite_force_N, cho_martensite_forc
 
 MM = 1e-3
 E_TPU = 78.7e6  # Pa, TPU 95A flexural modulus (thesis section 2.3)
-PRINTED = np.radians([86.66, 106.68, 76.66])  # SPEC §2 design angles
+PRINTED = np.radians([86.66, 106.68, 76.66])  # docs/model.md §4.1 design angles
 
-# Thesis Table 2.1 (H = 10 mm, w = 15 mm, H_r = 9 mm, offset 0: SPEC §2)
+# Thesis Table 2.1 (H = 10 mm, w = 15 mm, H_r = 9 mm, offset 0: docs/model.md §4.1)
 TABLE_2_1 = {
     10.0: (1.8807, (12.281, 15.118, 10.863)),
     15.0: (2.1208, (11.918, 14.670, 10.542)),
 }
-# Thesis Table 5.1 (F = 13 N, H = 11 mm, w = 18 mm; H_r = 10 mm, offset 0.5 mm: SPEC §2)
+# Thesis Table 5.1 (F = 13 N, H = 11 mm, w = 18 mm; H_r = 10 mm, offset 0.5 mm: docs/model.md §4.1)
 T51_T_MM = np.array([2.088747, 2.084393, 2.091766])
 T51_LF_MM = np.array([13.978551, 17.100158, 12.418647])
 # Unrounded design angles: eq. 5.1 inverted on the Table 5.1 values.
@@ -156,7 +156,7 @@ def test_flexure_stress_eq_5_3():
 
 
 # ---- Cho coil design, section 3.1.2 -------------------------------------------------
-# SPEC §3.3 worked example: Table 3.1 (d = 381 um), D = 1.961 mm, alpha_i = 0.1 deg,
+# docs/model.md §4.2 worked example: Table 3.1 (d = 381 um), D = 1.961 mm, alpha_i = 0.1 deg,
 # F_A = 7.5 N, F_M = 2.5 N per half (xi = 1), 37 mm stroke.
 D_COIL, D_WIRE, ALPHA_I = 1.961 * MM, 381e-6, np.radians(0.1)
 G_A, G_M, NU, GAMMA_L = 18.26e9, 6.98e9, 0.33, 0.05  # Table 3.1

@@ -1,4 +1,4 @@
-"""Tests of the single SMAGrip environment (SPEC §5): API conformance, spaces, seeding,
+"""Tests of the single SMAGrip environment (the grip-cycle task of envs/task.py): API conformance, spaces, seeding,
 pickling, robustness to extreme actions, task semantics, rendering, SB3 training, errors."""
 
 from __future__ import annotations

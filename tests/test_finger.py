@@ -1,15 +1,15 @@
-"""Finger: PRBM kinematics, statics and Lagrangian dynamics (thesis ch. 2 and 4.1, SPEC §2, §6).
+"""Finger: PRBM kinematics, statics and Lagrangian dynamics (thesis ch. 2 and 4.1, docs/model.md §2).
 
-Every expected value here is computed in this file from the thesis/SPEC numbers of the
-`thesis` preset (Table 2.1 "15 N" design, Table 2.2 15 N print, SPEC §2 masses), written
+Every expected value here is computed in this file from the thesis numbers (docs/model.md §2) of the
+`thesis` preset (Table 2.1 "15 N" design, Table 2.2 15 N print, docs/model.md §2.5 masses), written
 out below, never taken from the code under test:
 
 * rigid links L0..L3 = 33.87, 19.07, 15.01, 14.67 mm (Table 2.2);
 * flexures t = 2.1208 mm, L_f = (11.918, 14.670, 10.542) mm (Table 2.1); H = 10 mm,
-  w = 15 mm, H_r = 9 mm, E = 78.7 MPa (SPEC §2);
+  w = 15 mm, H_r = 9 mm, E = 78.7 MPa (docs/model.md §4.1);
 * PRBM lengths l1 = L_f1/2 + L1 + L_f2/2, l2 = L_f2/2 + L2 + L_f3/2, l3 = L_f3/2 + L3;
   joint 1 at (L0 + L_f1/2, 0); m_i = rho_TPU L_i H w, rho_TPU = 1220 kg/m^3; COM inertia
-  J_i = m_i (l_i^2 + H^2)/12; COM of link i at l_i/2; g = 9.81 m/s^2 along -y (SPEC §2).
+  J_i = m_i (l_i^2 + H^2)/12; COM of link i at l_i/2; g = 9.81 m/s^2 along -y (docs/model.md §2.5).
 """
 
 import dataclasses
@@ -25,7 +25,7 @@ from sma_grip_env.params import THESIS
 from sma_grip_env.physics import finger as fg
 
 MM = 1e-3
-# ---- thesis / SPEC numbers, written out (Table 2.1, 2.2, SPEC §2) --------------------------
+# ---- thesis numbers, written out (Table 2.1, 2.2, docs/model.md §2) -------------------------
 L0, L1, L2, L3 = 33.87 * MM, 19.07 * MM, 15.01 * MM, 14.67 * MM
 T_FLEX = np.array([2.1208, 2.1208, 2.1208]) * MM
 LF = np.array([11.918, 14.670, 10.542]) * MM
@@ -34,9 +34,9 @@ L_PRBM = np.array([LF[0] / 2 + L1 + LF[1] / 2, LF[1] / 2 + L2 + LF[2] / 2, LF[2]
 X1 = L0 + LF[0] / 2
 K_J = E_TPU * W * T_FLEX**3 / (12 * LF)           # eq. 2.46-2.47
 R_ARM = HR - T_FLEX / 2                            # eq. 4.50
-MASS = RHO_TPU * np.array([L1, L2, L3]) * H * W     # SPEC §2
-J_COM = MASS * (L_PRBM**2 + H**2) / 12              # SPEC §2 (replaces eq. 4.10)
-DESIGN_DEG = np.array([86.66, 106.68, 76.66])       # SPEC §2 design angles, sum 270 deg
+MASS = RHO_TPU * np.array([L1, L2, L3]) * H * W     # docs/model.md §2.5
+J_COM = MASS * (L_PRBM**2 + H**2) / 12              # docs/model.md §2.6 (replaces eq. 4.10)
+DESIGN_DEG = np.array([86.66, 106.68, 76.66])       # docs/model.md §4.1 design angles, sum 270 deg
 
 
 def undamped_model(gravity=True):
@@ -122,7 +122,7 @@ def test_rayleigh_damping_held_at_q0():
 
 @pytest.mark.parametrize("q", RNG_Q)
 def test_mass_matrix_from_com_velocities(q):
-    """Lagrangian check (section 4.1.1, eq. 4.9 with the COM inertia of SPEC §2): M(q) from
+    """Lagrangian check (section 4.1.1, eq. 4.9 with the COM inertia of docs/model.md §2.5): M(q) from
     finite differences of the COM positions written in this file."""
     fm = fg.build_finger_model(THESIS.params.finger)
     M_ref = mass_matrix_fd(q)
@@ -263,7 +263,7 @@ def test_running_ode_is_the_tested_lagrangian(preset):
 
 
 def test_energy_conserved_undamped_unforced_chain():
-    """SPEC §6 / §2: the undamped (alpha = beta = 0), unforced chain with gravity conserves
+    """docs/model.md §2.6: the undamped (alpha = beta = 0), unforced chain with gravity conserves
     kinetic + potential energy. Large deflection (40, 50, 30) deg, fast initial velocities,
     DOP853 rtol 1e-12 atol 1e-14 over 1 s (~45 periods of the slowest mode)."""
     fm = undamped_model(gravity=True)
@@ -286,8 +286,8 @@ def test_energy_check_detects_wrong_coriolis(wrong):
 
 # ---- kinematics -----------------------------------------------------------------------------
 def test_forward_kinematics_design_pose():
-    """SPEC §2 / Tables 2.1, 2.2: the design angles with the 15 N print links land at the design
-    pose Q = (15, 6) mm, Theta = 270 deg (SPEC: (14.8, 6.0) mm)."""
+    """docs/model.md §2.3, §4.1 / Tables 2.1, 2.2: the design angles with the 15 N print links land at the design
+    pose Q = (15, 6) mm, Theta = 270 deg (docs/model.md §4.1: (14.8, 6.0) mm)."""
     fm = fg.build_finger_model(THESIS.params.finger)
     th = np.radians(DESIGN_DEG)
     Qx, Qy, Th = fg.forward_kinematics(th, fm)
@@ -355,7 +355,7 @@ def test_tip_moment_maps_to_equal_joint_torques():
 
 
 def test_tendon_excursion():
-    """Delta = sum r_i theta_i (SPEC §2): 270 deg of bending pulls r * 3 pi/2 = 37.4 mm."""
+    """Delta = sum r_i theta_i (docs/model.md §2.4): 270 deg of bending pulls r * 3 pi/2 = 37.4 mm."""
     fm = fg.build_finger_model(THESIS.params.finger)
     assert fg.tendon_excursion(np.radians(DESIGN_DEG), fm) == pytest.approx(R_ARM[0] * 1.5 * np.pi, rel=1e-12)
 
@@ -363,7 +363,7 @@ def test_tendon_excursion():
 # ---- statics ---------------------------------------------------------------------------------
 @pytest.mark.parametrize("F", [2.0, 15.0])
 def test_static_equilibrium_constant_force_no_gravity(F):
-    """SPEC §6: theta_i = F r_i / K_i with gravity off (eq. 2.45, 2.48, 4.50). A constant
+    """docs/model.md §2.7: theta_i = F r_i / K_i with gravity off (eq. 2.45, 2.48, 4.50). A constant
     tendon force is made with the package's own linear coil law (eq. 4.47 at xi = 1,
     F = k (delta0 - Delta)) and a soft, preloaded coil: k = 1e-6 N/m, delta0 = F/k, so that
     F = k delta0 / (1 + k sum r^2/K) = F (1 - 2.5e-9)."""
@@ -385,7 +385,7 @@ def test_equilibrium_theta_thesis_force_law_no_gravity():
     th = S.equilibrium_theta(xi, model)
     F = k * xi * dmax / (1 + k * np.sum(R_ARM**2 / K_J))
     np.testing.assert_allclose(th, F[:, None] * R_ARM / K_J, rtol=1e-10)
-    # xi = 1: F = 14.08 N, i.e. the force the thesis run settles at (SPEC §4: ~14 N)
+    # xi = 1: F = 14.08 N, i.e. the force the thesis run settles at (docs/model.md §7.4: ~14 N)
     assert F[-1] == pytest.approx(14.08, abs=0.01)
     # xi small: the clamped force law gives zero tendon force and a straight finger
     np.testing.assert_allclose(S.equilibrium_theta(np.array(0.0), model), 0.0, atol=1e-15)
@@ -393,7 +393,7 @@ def test_equilibrium_theta_thesis_force_law_no_gravity():
 
 @pytest.mark.parametrize("xi", [0.0, 0.5, 1.0])
 def test_static_equilibrium_with_gravity_residual(xi):
-    """Gravity on: K theta + dU_g/dtheta - r F(Delta) = 0 (SPEC §2), with dU_g/dtheta from the
+    """Gravity on: K theta + dU_g/dtheta - r F(Delta) = 0 (docs/model.md §2.7), with dU_g/dtheta from the
     finite differences of U_g(q(theta)) written in this file and F from eq. 4.47 by hand."""
     model = S.build_model(THESIS.params, "full")
     th = S.equilibrium_theta(np.array(xi), model)

@@ -1,8 +1,8 @@
-"""Phase kinetics (thesis eq. 4.45, Table 4.2; SPEC §3.2).
+"""Phase kinetics (thesis eq. 4.45, Table 4.2; docs/model.md §3.2).
 
 eq. 4.45 is written out here: xi = 1/2 (1 - cos(pi (T - As)/(Af - As))) on [As, Af], 0 below,
 1 above, As = 70 C, Af = 90 C (Table 4.2, "K" there means C). The hysteretic default uses
-the Flexinol HT temperatures As/Af/Ms/Mf = 88/98/72/62 C (SPEC §3.2).
+the Flexinol HT temperatures As/Af/Ms/Mf = 88/98/72/62 C (docs/model.md §3.2).
 """
 
 import math
@@ -52,7 +52,7 @@ def test_eq_4_45_values():
 
 
 def test_reduces_exactly_to_eq_4_45_without_hysteresis():
-    """SPEC §3.2: with Ms = Af and Mf = As (thesis preset) the hysteretic update is eq. 4.45 for
+    """docs/model.md §3.2: with Ms = Af and Mf = As (thesis preset) the hysteretic update is eq. 4.45 for
     any history: random T sequences (heating, cooling, reversals) and random previous xi."""
     rng = np.random.default_rng(42)
     T_seq = 330.0 + np.cumsum(rng.normal(0, 3.0, 2000))
@@ -113,7 +113,7 @@ def test_no_jump_for_small_temperature_changes():
 
 @pytest.mark.parametrize("T_mean", [92 + C0, 95 + C0, 70 + C0, 66 + C0])
 def test_pwm_oscillation_does_not_chatter(T_mean):
-    """SPEC §3.2: T flipping by +-0.5 K every step (PWM) inside a transformation band changes
+    """docs/model.md §3.2: T flipping by +-0.5 K every step (PWM) inside a transformation band changes
     xi only on the first excursion and never again (rate-independent play operator)."""
     T_seq = T_mean + 0.5 * (-1.0) ** np.arange(400)
     # arrive on the heating branch (from cold) for the heating-band means, from hot otherwise

@@ -1,6 +1,6 @@
-"""Parameters, presets and provenance (SPEC §4), YAML overrides and validation.
+"""Parameters, presets and provenance (docs/model.md §7), YAML overrides and validation.
 
-The numbers below are copied from SPEC §2-§4 and the thesis tables they cite; the test
+The numbers below are copied from docs/model.md §2-§4, §7 and the thesis tables they cite; the test
 checks the presets against them, never the other way round.
 """
 
@@ -25,9 +25,9 @@ from sma_grip_env.params.base import STATUSES
 MM = 1e-3
 C0 = 273.15
 
-# SPEC §4 `thesis`: Table 2.1 "15 N", Table 2.2 (15 N print), Table 4.1, Table 4.2, coil 2,
+# docs/model.md §7.1 `thesis`: Table 2.1 "15 N", Table 2.2 (15 N print), Table 4.1, Table 4.2, coil 2,
 # eq. 4.45 (As 70 C, Af 90 C, no hysteresis), eq. 4.46-4.48 (k 256.54 N/m, delta 90 mm).
-THESIS_SPEC = {
+THESIS_VALUES = {
     "finger.L0_m": 33.87 * MM, "finger.L1_m": 19.07 * MM, "finger.L2_m": 15.01 * MM, "finger.L3_m": 14.67 * MM,
     "finger.t_m": (2.1208 * MM, 2.1208 * MM, 2.1208 * MM),
     "finger.Lf_m": (11.918 * MM, 14.670 * MM, 10.542 * MM),
@@ -42,9 +42,9 @@ THESIS_SPEC = {
     "force.model": "thesis", "force.delta0_m": 90 * MM, "force.delta_max_m": 90 * MM, "force.k_N_m": 256.54,
 }
 
-# SPEC §4 `default`: Table 5.1 (H 11 mm, w 18 mm, H_r 10 mm), Table 5.2 as printed, Table 2.2
+# docs/model.md §7.2 `default`: Table 5.1 (H 11 mm, w 18 mm, H_r 10 mm), Table 5.2 as printed, Table 2.2
 # links (assumed), HT alloy 88/98/72/62 C, two-state force, latent heat 24.2 J/g, R(xi), delta0 90 mm.
-DEFAULT_SPEC = {
+DEFAULT_VALUES = {
     "finger.L0_m": 33.87 * MM, "finger.L1_m": 19.07 * MM, "finger.L2_m": 15.01 * MM, "finger.L3_m": 14.67 * MM,
     "finger.t_m": (2.068 * MM, 2.077 * MM, 2.055 * MM),
     "finger.Lf_m": (14.098 * MM, 17.103 * MM, 12.668 * MM),
@@ -66,7 +66,7 @@ def _same(a, b):
 
 @pytest.mark.parametrize("preset", [THESIS, DEFAULT, UNCALIBRATED], ids=lambda p: p.name)
 def test_every_field_has_a_source(preset):
-    """SPEC §4: a source and a status for every value."""
+    """docs/model.md §7: a source and a status for every value."""
     flat = preset.flat()
     assert set(flat) <= set(preset.sources), sorted(set(flat) - set(preset.sources))
     for key in flat:
@@ -75,15 +75,15 @@ def test_every_field_has_a_source(preset):
     assert all(row[3] != "(missing)" for row in preset.table())
 
 
-@pytest.mark.parametrize("key", sorted(THESIS_SPEC))
+@pytest.mark.parametrize("key", sorted(THESIS_VALUES))
 def test_thesis_preset_pins_spec_numbers(key):
-    assert _same(THESIS.flat()[key], THESIS_SPEC[key]), (key, THESIS.flat()[key], THESIS_SPEC[key])
+    assert _same(THESIS.flat()[key], THESIS_VALUES[key]), (key, THESIS.flat()[key], THESIS_VALUES[key])
 
 
 @pytest.mark.parametrize("preset", [DEFAULT, UNCALIBRATED], ids=lambda p: p.name)
-@pytest.mark.parametrize("key", sorted(DEFAULT_SPEC))
+@pytest.mark.parametrize("key", sorted(DEFAULT_VALUES))
 def test_default_preset_matches_spec(key, preset):
-    assert _same(preset.flat()[key], DEFAULT_SPEC[key]), (key, preset.flat()[key], DEFAULT_SPEC[key])
+    assert _same(preset.flat()[key], DEFAULT_VALUES[key]), (key, preset.flat()[key], DEFAULT_VALUES[key])
 
 
 def test_default_is_uncalibrated_plus_exactly_the_fitted_values():
@@ -101,7 +101,7 @@ def test_default_is_uncalibrated_plus_exactly_the_fitted_values():
 
 
 def test_default_preset_physics_switches():
-    """SPEC §4 default: thermal hysteresis, two-state force, latent heat, R(xi), a correlation h."""
+    """docs/model.md §7.2 default: thermal hysteresis, two-state force, latent heat, R(xi), a correlation h."""
     th = DEFAULT.params.thermal
     assert DEFAULT.params.kinetics.hysteretic
     assert th.convection == "churchill_chu"
@@ -111,7 +111,7 @@ def test_default_preset_physics_switches():
 
 
 def test_derived_quantities_from_spec_formulas():
-    """l_i (SPEC §2), K_i = E w t^3/(12 L_f) (eq. 2.46-2.47), r_i = H_r - t/2 (eq. 4.50),
+    """l_i (docs/model.md §2.2), K_i = E w t^3/(12 L_f) (eq. 2.46-2.47), r_i = H_r - t/2 (eq. 4.50),
     F_Au = k delta_max = 23.0886 N (eq. 4.48)."""
     fp = THESIS.params.finger
     assert fp.l_m[0] == pytest.approx((11.918 / 2 + 19.07 + 14.670 / 2) * MM, rel=1e-12)

@@ -1,11 +1,11 @@
 """Coupled simulator: batching, fixed-step vs reference, the thesis run (section 4.3.1),
-finiteness. Expected values are computed here from the thesis/SPEC numbers:
+finiteness. Expected values are computed here from the thesis numbers (docs/model.md):
 
-* thermal (Table 4.2, SPEC §3.1): m c = 0.27149 J/K, h A = 0.051459 W/K, R = 3.8 ohm,
+* thermal (Table 4.2, docs/model.md §3.1): m c = 0.27149 J/K, h A = 0.051459 W/K, R = 3.8 ohm,
   T_amb = 293.15 K, so T(t) = T_ss + (T_amb - T_ss) exp(-t hA/mc), T_ss = T_amb + i^2 R/(hA);
 * force (eq. 4.47-4.48) with delta0 = delta_max = 90 mm, k = 256.54 N/m and the flexures of
   Table 2.1 (K_i = E w t^3/(12 L_f), r = H_r - t/2): at xi = 1 without gravity the finger
-  settles where F = k delta0 / (1 + k sum r_i^2/K_i) = 14.08 N (SPEC §4: "near 14 N";
+  settles where F = k delta0 / (1 + k sum r_i^2/K_i) = 14.08 N (docs/model.md §7.4: "near 14 N";
   thesis Table 4.3 text: 13.32 N).
 """
 
@@ -55,7 +55,7 @@ def test_batched_step_equals_unbatched_runs(preset):
 
 
 def test_initial_state_is_a_rest_point():
-    """At rest, in static equilibrium under gravity, at ambient (SPEC §4): one second at zero
+    """At rest, in static equilibrium under gravity, at ambient (docs/model.md §7.1): one second at zero
     current moves nothing (the equilibrium solver and the dynamics agree)."""
     for preset in (THESIS, DEFAULT):
         model = S.build_model(preset.params, "full")
@@ -76,7 +76,7 @@ def test_joule_energy_per_step_thesis():
 
 def test_thesis_run_temperature_and_settled_force():
     """Section 4.3.1: 2 A for 8 s. T follows the closed form of eq. 4.44 computed here (the
-    thesis preset is linear); the force settles near 14 N (SPEC §4), i.e. within gravity's
+    thesis preset is linear); the force settles near 14 N (docs/model.md §7.4), i.e. within gravity's
     small effect of the gravity-free equilibrium 14.08 N derived in the module docstring."""
     res = simulate("thesis", CurrentProfile.pulse(2.0, 8.0), duration_s=8.0, dt_s=0.01)
     c = res.columns
@@ -135,7 +135,7 @@ def test_fixed_step_matches_reference_thesis_1_7A_3s():
 
 def test_quasistatic_scene_settles_to_the_same_equilibrium():
     """The quasi-static scene drops inertia and damping; once the finger has settled it must
-    agree with the full dynamics (same static equilibrium, SPEC §2)."""
+    agree with the full dynamics (same static equilibrium, docs/model.md §2.7)."""
     prof = CurrentProfile.pulse(2.0, 8.0)
     full = simulate("thesis", prof, duration_s=8.0, dt_s=0.01).columns
     qs = simulate("thesis", prof, duration_s=8.0, dt_s=0.01, scene="quasistatic").columns

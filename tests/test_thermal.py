@@ -1,6 +1,6 @@
-"""Lumped thermal model of the wire (thesis eq. 4.37-4.44, Table 4.2, SPEC §3.1).
+"""Lumped thermal model of the wire (thesis eq. 4.37-4.44, Table 4.2, docs/model.md §3.1).
 
-Expected numbers are computed here from Table 4.2 and the coil 2 geometry (SPEC §3.1):
+Expected numbers are computed here from Table 4.2 and the coil 2 geometry (docs/model.md §3.1):
 R = 3.8 ohm, h = 100 W/m^2K, c = 836.8 J/kg K, rho = 6450 kg/m^3, T_amb = 20 C,
 d = 0.391 mm, D = 1.961 mm, n = 68, alpha_i = 0.06 deg:
 L_w = n pi D / cos(alpha_i) = 418.9 mm, m c = 0.2715 J/K, h A = 0.05146 W/K, tau = 5.28 s.
@@ -16,14 +16,14 @@ from scipy.integrate import solve_ivp
 from sma_grip_env.params import DEFAULT, THESIS, UNCALIBRATED
 from sma_grip_env.physics import kinetics, thermal
 
-# ---- Table 4.2 / SPEC §3.1, written out ----------------------------------------------------
+# ---- Table 4.2 / model.md §3.1, written out-------------------------------------------------
 R_OHM, H_CONV, C_NITI, RHO_NITI, T_AMB = 3.8, 100.0, 836.8, 6450.0, 293.15
 D_WIRE, D_COIL, N_LOOPS, ALPHA_I = 0.391e-3, 1.961e-3, 68, math.radians(0.06)
 L_W = N_LOOPS * math.pi * D_COIL / math.cos(ALPHA_I)
 MC = RHO_NITI * math.pi * D_WIRE**2 / 4 * L_W * C_NITI
 HA = H_CONV * math.pi * D_WIRE * L_W
 TAU = MC / HA
-LATENT = 24.2e3  # J/kg, Dynalloy (SPEC §3.1)
+LATENT = 24.2e3  # J/kg, Dynalloy (docs/model.md §3.1)
 M_WIRE = RHO_NITI * math.pi * D_WIRE**2 / 4 * L_W
 
 COIL = THESIS.params.coil
@@ -38,7 +38,7 @@ def analytic_T(T0, i, t):
 
 
 def test_table_4_2_derived_numbers():
-    """SPEC §3.1: L_w = 418.9 mm, m c = 0.2715 J/K, h A = 0.05146 W/K, tau = 5.28 s."""
+    """docs/model.md §3.1: L_w = 418.9 mm, m c = 0.2715 J/K, h A = 0.05146 W/K, tau = 5.28 s."""
     assert L_W * 1e3 == pytest.approx(418.9, abs=0.05)
     assert MC == pytest.approx(0.2715, abs=5e-5)
     assert HA == pytest.approx(0.05146, abs=5e-6)
@@ -100,7 +100,7 @@ def _apparent_heat_capacity_reference(i, t_end, T0=T_AMB):
 
 
 def test_enthalpy_step_with_latent_heat_matches_independent_reference():
-    """Latent heat 24.2 J/g (SPEC §3.1) with eq. 4.45 kinetics: heating at 2 A for 3 s crosses
+    """Latent heat 24.2 J/g (docs/model.md §3.1) with eq. 4.45 kinetics: heating at 2 A for 3 s crosses
     the whole 70-90 C band; step_enthalpy converges to the apparent-heat-capacity ODE at
     order ~2, and latent heat makes the wire measurably cooler than without it."""
     th = dataclasses.replace(TH, latent_heat_J_kg=LATENT)
@@ -169,7 +169,7 @@ def test_enthalpy_solver_single_step_reproduction():
 
 
 def test_enthalpy_solver_xi_consistent_with_kinetics():
-    """The implicit phase solve returns xi = clip(xi_prev, xi_h(T_new), xi_c(T_new)) (SPEC §3.2)
+    """The implicit phase solve returns xi = clip(xi_prev, xi_h(T_new), xi_c(T_new)) (docs/model.md §3.2)
     and T_new solves the trapezoidal enthalpy equation of step_enthalpy, for a batch of
     admissible states (xi_h(T) <= xi <= xi_c(T)) entering the heating band, on the heating
     curve, inside the loop, entering the cooling band, on the cooling curve. (Uncalibrated
@@ -209,7 +209,7 @@ def test_enthalpy_solver_xi_consistent_with_kinetics():
 
 def test_resistance_phase_dependent():
     """R = L_w rho_e / (pi d^2/4), rho_e 80 (martensite) -> 100 (austenite) micro-ohm cm
-    (Dynalloy, SPEC §3.1): 2.79 ohm and 3.49 ohm for coil 2; constant R = 3.8 ohm (Table 4.2)."""
+    (Dynalloy, docs/model.md §3.1): 2.79 ohm and 3.49 ohm for coil 2; constant R = 3.8 ohm (Table 4.2)."""
     A = math.pi * D_WIRE**2 / 4
     R = thermal.resistance_ohm(np.array([0.0, 0.5, 1.0]), COIL, DEFAULT.params.thermal)
     np.testing.assert_allclose(R, np.array([80e-8, 90e-8, 100e-8]) * L_W / A, rtol=1e-12)
@@ -218,7 +218,7 @@ def test_resistance_phase_dependent():
 
 @pytest.mark.parametrize("dT", [50.0, 75.0, 100.0, 125.0, 150.0])
 def test_churchill_chu_range(dT):
-    """SPEC §3.1: Churchill-Chu natural convection for d = 0.391 mm at 50-150 K above ambient is
+    """docs/model.md §3.1: Churchill-Chu natural convection for d = 0.391 mm at 50-150 K above ambient is
     about 50-70 W/m^2K (well below the thesis's 100 W/m^2K), increasing with dT."""
     h = float(thermal.churchill_chu_h_W_m2K(T_AMB + dT, T_AMB, D_WIRE))
     assert 50.0 <= h <= 70.0

@@ -162,7 +162,7 @@ def test_finger_loop_section_5_1_1_and_2_4_2():
 
 def test_table_4_3_thesis_integrated_dynamic():
     """Table 4.3 "SMA integrated dynamic" (thesis preset, 2 A for 8 s): thesis F = 13.32 N,
-    tip (10.25, 16.35) mm; the thesis's exact inputs are not all printed (SPEC §4), ours is
+    tip (10.25, 16.35) mm; the thesis's exact inputs are not all printed (docs/model.md §7.4), ours is
     pinned at 14.04 N, (11.55, 11.54) mm."""
     r = cal.chapter4_integrated("thesis")
     assert r["force_N"] == pytest.approx(14.04, abs=0.05)

@@ -1,5 +1,5 @@
 """The time-optimal yardstick: a model-based controller that plans each cycle's current
-schedule on the exact env model (SPEC §5, "the physical limit"). See docs/controllers.md.
+schedule on the exact env model (the task's "physical limit"). See docs/controllers.md.
 
 Method (direct optimization over switching times and levels)
 --------------------------------------------------------------
@@ -7,7 +7,7 @@ The cycle time is ``close latency + t_hold + open latency``; ``t_hold`` is fixed
 task, the release command comes ``t_hold`` after the finger first reaches the closed
 threshold, and the opening is passive (cooling), so the best current after release is
 zero. What the schedule decides is how fast the finger closes and how hot (and how
-austenitic) the wire is at release. The schedule family (the SPEC's physical limit:
+austenitic) the wire is at release. The schedule family (the task's physical limit:
 heat at full current, hold at the lowest temperature that keeps the finger closed, cut
 the current at release):
 

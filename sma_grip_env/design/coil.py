@@ -5,7 +5,7 @@ end, full martensite F_M at the long end), the stroke, the wire and coil diamete
 the initial pitch angle, find the pitch angles of the two end points (eq. 3.8), the loop
 count (eq. 3.11) and the trained length (eq. 3.12).
 
-Worked example (section 3.1.3, SPEC §3.3): Table 3.1 (d = 381 um), D = 1.961 mm,
+Worked example (section 3.1.3, docs/model.md §4.2): Table 3.1 (d = 381 um), D = 1.961 mm,
 alpha_i = 0.1 deg, F_A = 7.5 N, F_M = 2.5 N per half (xi = 1), 37 mm stroke gives
 alpha_Af = 10.64 deg, alpha_Mf = 21.04 deg, n = 34.41 -> 34, l_i = 13.48 mm (unrounded
 n) / 13.32 mm (n = 34); the thesis prints 10.7 deg, 21.1 deg, 34, 13.5 mm (eq. 3.15–3.16).

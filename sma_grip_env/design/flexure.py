@@ -20,7 +20,7 @@ thickness (``"per_joint"``, r_i = H_r - t_i/2 as in eq. 4.50) misses Table 5.1 t
 cannot be told apart from the data.) With offset 0 all t_i are equal and independent of
 theta, so both variants give the same Table 2.1 design.
 
-Design angles: SPEC §2 prints theta = (86.66, 106.68, 76.66) deg, rounded to 0.01 deg.
+Design angles: theta = (86.66, 106.68, 76.66) deg (docs/model.md §4.1), rounded to 0.01 deg.
 That rounding limits the agreement with the tables: L_f is off by up to 1e-3 mm (Table
 2.1 L_f,1 and L_f,2 miss the last printed digit by one unit) and 3e-4 mm (Table 5.1).
 Inverting eq. 5.1 on the six-digit Table 5.1 values, theta_i = (L_f,i - 0.5 mm)/(H - t_i),
@@ -38,7 +38,7 @@ from ..physics.coil import check_interval, check_positive
 
 __all__ = ["FlexureDesign", "design_flexures", "flexure_stress_Pa", "PRINTED_ANGLES_DEG", "TABLE_5_1_ANGLES_DEG"]
 
-#: Design joint angles as printed in SPEC §2 (inverse kinematics of Q = (15, 6) mm, 270 deg).
+#: Design joint angles of docs/model.md §4.1 (inverse kinematics of Q = (15, 6) mm, 270 deg).
 PRINTED_ANGLES_DEG = (86.66, 106.68, 76.66)
 #: The same angles unrounded, recovered from thesis Table 5.1 by inverting eq. 5.1
 #: (t = 2.088747, 2.084393, 2.091766 mm; L_f = 13.978551, 17.100158, 12.418647 mm; H = 11 mm).

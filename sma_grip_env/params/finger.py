@@ -64,7 +64,7 @@ class FingerParams:
     # ---- derived quantities (computed, never stored) ----
     @property
     def l_m(self) -> np.ndarray:
-        """PRBM link lengths joint-to-joint and joint 3 to tip (SPEC §2):
+        """PRBM link lengths joint-to-joint and joint 3 to tip (docs/model.md §2.2):
         l1 = L_f1/2 + L1 + L_f2/2, l2 = L_f2/2 + L2 + L_f3/2, l3 = L_f3/2 + L3."""
         Lf = self.Lf_m
         return np.array([Lf[0] / 2 + self.L1_m + Lf[1] / 2,
@@ -89,12 +89,12 @@ class FingerParams:
 
     @property
     def m_kg(self) -> np.ndarray:
-        """Link masses m_i = rho L_i H w (rigid part; flexure mass neglected, SPEC §2)."""
+        """Link masses m_i = rho L_i H w (rigid part; flexure mass neglected, docs/model.md §2.5)."""
         return self.rho_kg_m3 * np.array([self.L1_m, self.L2_m, self.L3_m]) * self.H_m * self.w_m
 
     @property
     def J_com_kgm2(self) -> np.ndarray:
-        """Link inertias about the COM, J_i = m_i (l_i^2 + H^2) / 12 (SPEC §2, replacing eq. 4.10)."""
+        """Link inertias about the COM, J_i = m_i (l_i^2 + H^2) / 12 (docs/model.md §2.5, §2.6: replacing eq. 4.10)."""
         return self.m_kg * (self.l_m**2 + self.H_m**2) / 12.0
 
     @property

@@ -1,4 +1,4 @@
-"""Named, complete parameter sets with a source and a status for every value (SPEC §4).
+"""Named, complete parameter sets with a source and a status for every value (docs/model.md §7).
 
 * ``thesis``  — the chapter 4 simulation pinned exactly (15 N finger of Table 2.1/2.2,
   coil 2, Table 4.2 thermal values, eq. 4.45 kinetics, the linear force law of eq. 4.47).
@@ -94,11 +94,11 @@ THESIS_SOURCES: dict[str, Source] = {
     "finger.L3_m": T("Table 2.2, 15 N print", _TH),
     "finger.t_m": T("Table 2.1, design 2 (15 N)", _TH),
     "finger.Lf_m": T("Table 2.1, design 2 (15 N)", _TH),
-    "finger.H_m": T("recovered by reproducing Table 2.1 (SPEC §2)", "derived"),
-    "finger.w_m": T("recovered by reproducing Table 2.1 (SPEC §2)", "derived"),
-    "finger.Hr_m": T("recovered by reproducing Table 2.1 (SPEC §2)", "derived"),
+    "finger.H_m": T("recovered by reproducing Table 2.1 (docs/model.md §4.1)", "derived"),
+    "finger.w_m": T("recovered by reproducing Table 2.1 (docs/model.md §4.1)", "derived"),
+    "finger.Hr_m": T("recovered by reproducing Table 2.1 (docs/model.md §4.1)", "derived"),
     "finger.E_Pa": T("section 2.3, Ultimaker TPU 95A flexural modulus", _TH),
-    "finger.rho_kg_m3": T("Ultimaker TPU 95A data sheet, solid print assumed (SPEC §2)", "data sheet"),
+    "finger.rho_kg_m3": T("Ultimaker TPU 95A data sheet, solid print assumed (docs/model.md §2.6)", "data sheet"),
     "finger.alpha_rayleigh_per_s": T("Table 4.1", _TH),
     "finger.beta_rayleigh_s": T("Table 4.1", _TH),
     "finger.g_m_s2": T("section 4.1.1 (gravity on)", _TH),
@@ -130,7 +130,7 @@ THESIS_SOURCES: dict[str, Source] = {
     "kinetics.Mf_K": T("eq. 4.45: no thermal hysteresis (Mf = As)", _TH),
     "kinetics.stress_shift_M_K_per_MPa": T("section 4.2: stress-free transformation temperatures", _TH),
     "kinetics.stress_shift_A_K_per_MPa": T("section 4.2: stress-free transformation temperatures", _TH),
-    "force.model": T("eq. 4.46-4.48, clamped at F >= 0 (SPEC §3.3)", _TH),
+    "force.model": T("eq. 4.46-4.48, clamped at F >= 0 (docs/model.md §3.3)", _TH),
     "force.delta0_m": T("section 4.3.1 (delta_max = 90 mm)", _TH),
     "force.k_N_m": T("eq. 4.48", _TH),
     "force.delta_max_m": T("eq. 4.48", _TH),
@@ -160,7 +160,7 @@ THESIS = Preset(
     sources=THESIS_SOURCES,
 )
 
-_ASSUMED_LINKS = T("not printed for the chapter 5 finger: Table 2.2 (15 N print) assumed (SPEC §4)", "assumed")
+_ASSUMED_LINKS = T("not printed for the chapter 5 finger: Table 2.2 (15 N print) assumed (docs/model.md §7.2)", "assumed")
 UNCALIBRATED_SOURCES: dict[str, Source] = {
     **THESIS_SOURCES,
     "finger.L0_m": _ASSUMED_LINKS, "finger.L1_m": _ASSUMED_LINKS,
@@ -169,7 +169,7 @@ UNCALIBRATED_SOURCES: dict[str, Source] = {
     "finger.Lf_m": T("Table 5.2 (as printed)", _TH),
     "finger.H_m": T("Table 5.1", _TH),
     "finger.w_m": T("Table 5.1", _TH),
-    "finger.Hr_m": T("recovered by reproducing Table 5.1 (SPEC §2)", "derived"),
+    "finger.Hr_m": T("recovered by reproducing Table 5.1 (docs/model.md §4.1)", "derived"),
     "finger.alpha_rayleigh_per_s": T("Table 4.1 (measured on the 15 N finger, assumed to carry over)", "assumed"),
     "finger.beta_rayleigh_s": T("Table 4.1 (measured on the 15 N finger, assumed to carry over)", "assumed"),
     "finger.relax_stiffness_ratio": T("elastic flexures (the calibrated flexures are preset default)", "assumed"),
@@ -180,19 +180,19 @@ UNCALIBRATED_SOURCES: dict[str, Source] = {
     "finger.contact_smoothing_rad": T("0.01 rad (0.57 deg) smooth onset of the stop (docs/model.md §2.10)",
                                       "assumed"),
     "thermal.h_W_m2K": T("unused: Churchill-Chu correlation", "assumed"),
-    "thermal.convection": T("Churchill & Chu (1975) horizontal cylinder (SPEC §3.1)", "literature"),
+    "thermal.convection": T("Churchill & Chu (1975) horizontal cylinder (docs/model.md §3.1)", "literature"),
     "thermal.convection_scale": T("no correction (the fitted one is preset default)", "assumed"),
-    "thermal.emissivity": T("oxidised NiTi, a few W/m2K equivalent (SPEC §3.1)", "assumed"),
+    "thermal.emissivity": T("oxidised NiTi, a few W/m2K equivalent (docs/model.md §3.1)", "assumed"),
     "thermal.resistance": T("Dynalloy Flexinol data sheet: phase-dependent resistivity", "data sheet"),
     "thermal.R_ohm": T("unused: phase-dependent resistance", "thesis"),
     "thermal.resistivity_M_ohm_m": T("Dynalloy Flexinol data sheet, 80 micro-ohm cm", "data sheet"),
     "thermal.resistivity_A_ohm_m": T("Dynalloy Flexinol data sheet, 100 micro-ohm cm", "data sheet"),
     "thermal.latent_heat_J_kg": T("Dynalloy Flexinol data sheet, 24.2 J/g", "data sheet"),
-    "kinetics.As_K": T("Dynalloy HT (90 C) alloy, second-hand (SPEC §3.2)", "data sheet"),
-    "kinetics.Af_K": T("Dynalloy HT (90 C) alloy, second-hand (SPEC §3.2)", "data sheet"),
-    "kinetics.Ms_K": T("Dynalloy HT (90 C) alloy, second-hand (SPEC §3.2)", "data sheet"),
-    "kinetics.Mf_K": T("Dynalloy HT (90 C) alloy, second-hand (SPEC §3.2)", "data sheet"),
-    "force.model": T("two-state model, section 3.1.1 / SPEC §3.3", _TH),
+    "kinetics.As_K": T("Dynalloy HT (90 C) alloy, second-hand (docs/model.md §3.2)", "data sheet"),
+    "kinetics.Af_K": T("Dynalloy HT (90 C) alloy, second-hand (docs/model.md §3.2)", "data sheet"),
+    "kinetics.Ms_K": T("Dynalloy HT (90 C) alloy, second-hand (docs/model.md §3.2)", "data sheet"),
+    "kinetics.Mf_K": T("Dynalloy HT (90 C) alloy, second-hand (docs/model.md §3.2)", "data sheet"),
+    "force.model": T("two-state model, section 3.1.1 / docs/model.md §3.3", _TH),
     "force.k_N_m": T("eq. 4.48: measured austenite fit F_A = k delta (Fig. 4.4)", _TH),
     "force.G_M_Pa": T("Table 3.1", _TH),
     "force.nu": T("Table 3.1", _TH),

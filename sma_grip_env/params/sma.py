@@ -1,7 +1,7 @@
 """SMA wire and coil parameters: coil geometry, thermal model, phase kinetics, force law.
 
 Thesis chapter 3 and section 4.2; optional physics from the Dynalloy Flexinol data sheet
-(SPEC §3). Temperatures are in kelvin inside the code.
+(docs/model.md §3). Temperatures are in kelvin inside the code.
 """
 
 from __future__ import annotations
@@ -34,7 +34,7 @@ class CoilParams:
 
     @property
     def wire_length_m(self) -> float:
-        """L_w = n pi D / cos(alpha_i) (SPEC §3.1)."""
+        """L_w = n pi D / cos(alpha_i) (docs/model.md §3.1)."""
         return self.n_loops * math.pi * self.D_m / math.cos(self.alpha_i_rad)
 
     @property
@@ -82,7 +82,7 @@ class ThermalParams:
 
 @dataclass(frozen=True)
 class KineticsParams:
-    """Transformation temperatures of the phase kinetics (eq. 4.45 and SPEC §3.2).
+    """Transformation temperatures of the phase kinetics (eq. 4.45 and docs/model.md §3.2).
 
     Heating follows the major curve As -> Af, cooling Ms -> Mf. With Ms = Af and Mf = As
     the model is exactly eq. 4.45 (no hysteresis).

@@ -1,13 +1,13 @@
 """Finger: pseudo-rigid-body kinematics, statics and Lagrangian dynamics (thesis ch. 2, 4.1).
 
-Coordinates (SPEC §2): relative joint angles theta = (theta1, theta2, theta3) and absolute
+Coordinates (docs/model.md §2.2): relative joint angles theta = (theta1, theta2, theta3) and absolute
 link angles q_i = theta1 + ... + theta_i (eq. 4.3). Base frame: origin at the proximal
 end of link 0, x along the straight finger, y towards the palm; joint 1 sits at
 (L0 + L_f1/2, 0). Gravity acts along -y.
 
 The dynamics M(q) q'' + c(q, q') + g(q) + B q' + K_abs q = Q (eq. 4.36) are derived here
 from the Lagrangian of section 4.1.1 — not copied from the printed eq. 4.24–4.30, which
-are not self-consistent (SPEC §2):
+are not self-consistent (docs/model.md §2.6):
 
 * COM of link i at p_i = sum_{j<i} l_j e(q_j) + (l_i/2) e(q_i), e(q) = (cos q, sin q),
   so p_i = sum_j a_ij e(q_j) with a_ij = l_j (j < i), l_i/2 (j = i), 0 (j > i).

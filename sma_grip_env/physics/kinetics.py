@@ -3,7 +3,7 @@
 Thesis eq. 4.45: xi = 1/2 (1 - cos(pi (T - As) / (Af - As))) between As and Af, the same
 curve on heating and cooling.
 
-Hysteretic model (SPEC §3.2): xi is kept between the major cooling curve xi_c(T)
+Hysteretic model (docs/model.md §3.2): xi is kept between the major cooling curve xi_c(T)
 (Mf -> Ms, same cosine shape) and the major heating curve xi_h(T) (As -> Af):
 
     xi_new = clip(xi_old, xi_h(T), xi_c(T))
@@ -46,7 +46,7 @@ def cosine_slope_1(T, T_start, T_finish):
 
 @njit
 def update_xi_1(xi_prev, T, As, Af, Ms, Mf):
-    """Hysteretic update xi <- clip(xi_prev, xi_h(T), xi_c(T)) (SPEC §3.2)."""
+    """Hysteretic update xi <- clip(xi_prev, xi_h(T), xi_c(T)) (docs/model.md §3.2)."""
     return min(max(xi_prev, cosine_curve_1(T, As, Af)), cosine_curve_1(T, Mf, Ms))
 
 

@@ -1,4 +1,4 @@
-"""Lumped thermal model of the SMA wire (thesis eq. 4.37–4.44, SPEC §3.1).
+"""Lumped thermal model of the SMA wire (thesis eq. 4.37–4.44, docs/model.md §3.1).
 
     m c dT/dt = i^2 R(xi) - G(T) (T - T_amb) - m L_h dxi/dt
 
