@@ -1,0 +1,56 @@
+"""Packaging: the env core needs only numpy, scipy, numba, gymnasium (and PyYAML for preset
+files); training (torch, SB3, tqdm) and plotting (matplotlib) are extras that `[dev]`
+installs (issue 15, item 5)."""
+
+import subprocess
+import sys
+import tomllib
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+OPTIONAL = ("torch", "stable_baselines3", "matplotlib", "tqdm")
+
+
+def _names(reqs):
+    return {r.split(";")[0].split("[")[0].split(">")[0].split("<")[0].split("=")[0].strip().lower() for r in reqs}
+
+
+def test_core_dependencies_and_extras():
+    project = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
+    assert _names(project["dependencies"]) == {"numpy", "scipy", "gymnasium", "numba", "pyyaml"}
+    extras = project["optional-dependencies"]
+    assert _names(extras["train"]) == {"stable-baselines3", "torch", "tqdm"}
+    assert _names(extras["plot"]) == {"matplotlib"}
+    dev = " ".join(extras["dev"])
+    for extra in ("train", "plot", "ecosystem"):
+        assert extra in dev.split("sma-grip-env[")[1].split("]")[0].split(","), extra
+
+
+# Run in a fresh interpreter in which importing any optional package fails, as in a venv
+# without the extras: the env is made, reset and stepped, and nothing optional was loaded.
+_SCRIPT = f"""
+import importlib.abc, sys
+BLOCKED = {OPTIONAL!r}
+class Block(importlib.abc.MetaPathFinder):
+    def find_spec(self, name, path, target=None):
+        if name.split(".")[0] in BLOCKED:
+            raise ModuleNotFoundError(f"No module named {{name!r}} (blocked)")
+        return None
+sys.meta_path.insert(0, Block())
+import gymnasium as gym
+import sma_grip_env
+env = gym.make("SMAGrip-v0")
+obs, info = env.reset(seed=0)
+for _ in range(3):
+    obs, r, term, trunc, info = env.step(env.action_space.sample())
+assert obs.shape == env.observation_space.shape and type(r) is float, (obs.shape, type(r))
+loaded = sorted({{m.split(".")[0] for m in sys.modules}} & set(BLOCKED))
+assert not loaded, loaded
+print("ok")
+"""
+
+
+def test_env_works_without_the_extras():
+    out = subprocess.run([sys.executable, "-c", _SCRIPT], capture_output=True, text=True, cwd=ROOT, timeout=300)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.strip() == "ok"
