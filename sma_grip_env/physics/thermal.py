@@ -337,12 +337,21 @@ def churchill_chu_h_W_m2K(T_K, T_amb_K, d_m):
     return np.vectorize(churchill_chu_h_1.py_func)(T, T_amb_K, d_m) if T.ndim else churchill_chu_h_1(float(T), T_amb_K, d_m)
 
 
+@njit
+def _closed_form_many(th, T, i, h):
+    out = np.empty(T.shape[0])
+    for e in range(T.shape[0]):
+        out[e] = closed_form_1(th, 0, T[e], i[e], h)
+    return out
+
+
 def step_closed_form(T_K, current_A, dt_s, coil, th):
-    """Exact closed-form step (array form of :func:`closed_form_1`)."""
-    mc = heat_capacity_J_K(coil, th)
-    G = th.h_W_m2K * coil.surface_area_m2
-    T_ss = th.T_amb_K + np.asarray(current_A) ** 2 * th.R_ohm / G
-    return T_ss + (np.asarray(T_K) - T_ss) * np.exp(-G * dt_s / mc)
+    """Exact closed-form step: the array form of :func:`closed_form_1` (broadcast over T
+    and the current)."""
+    T, i = np.broadcast_arrays(np.asarray(T_K, dtype=float), np.asarray(current_A, dtype=float))
+    out = _closed_form_many(thermal_k(coil, th), np.ascontiguousarray(T.ravel()), np.ascontiguousarray(i.ravel()),
+                            float(dt_s))
+    return out.reshape(T.shape)
 
 
 def step_enthalpy(T_K, xi, current_A, dt_s, coil, th, kin):
