@@ -1,5 +1,5 @@
 """The time-optimal yardstick: a model-based controller that plans each cycle's current
-schedule on the exact env model (SPEC §5, "the physical limit"). See docs/controllers.md.
+schedule on the exact env model (the task's "physical limit"). See docs/controllers.md.
 
 Method (direct optimization over switching times and levels)
 --------------------------------------------------------------
@@ -7,7 +7,7 @@ The cycle time is ``close latency + t_hold + open latency``; ``t_hold`` is fixed
 task, the release command comes ``t_hold`` after the finger first reaches the closed
 threshold, and the opening is passive (cooling), so the best current after release is
 zero. What the schedule decides is how fast the finger closes and how hot (and how
-austenitic) the wire is at release. The schedule family (the SPEC's physical limit:
+austenitic) the wire is at release. The schedule family (the task's physical limit:
 heat at full current, hold at the lowest temperature that keeps the finger closed, cut
 the current at release):
 
@@ -75,7 +75,6 @@ import numpy as np
 from .. import system as S
 from ..envs import task as tk
 from ..params import KELVIN_OFFSET
-from ..physics import kinetics as kn
 from ..physics import thermal
 from ..physics._jit import njit
 from .base import OBS_T_C, OBS_XI, OPENING, Controller
@@ -104,18 +103,7 @@ def _thermal_next_1(th, kin, T, xi, i, h, n_sub, linear, F):
     the tendon force F held over the step (docs/model.md §3.2; the kernel updates F each
     sub-step, so with a shift this is the regulation's estimate, and every candidate is then
     simulated exactly)."""
-    sA = kin.dTA_dF[0] * F
-    sM = kin.dTM_dF[0] * F
-    for _ in range(n_sub):
-        if linear:
-            T1 = thermal.closed_form_1(th, 0, T, i, h)
-            As, Af, Ms, Mf = thermal.shifted_1(kin, 0, sA, sM)
-            x1 = kn.update_xi_1(xi, T1, As, Af, Ms, Mf)
-        else:
-            T1, x1, _, _, _ = thermal.enthalpy_step_1(th, kin, 0, T, xi, i, h, sA, sM)
-        T = T1
-        xi = x1
-    return T
+    return thermal.substeps_1(th, kin, 0, T, xi, i, h, n_sub, kin.dTA_dF[0] * F, kin.dTM_dF[0] * F, linear)[0]
 
 
 @njit

@@ -1,4 +1,4 @@
-"""Lumped thermal model of the SMA wire (thesis eq. 4.37–4.44, SPEC §3.1).
+"""Lumped thermal model of the SMA wire (thesis eq. 4.37–4.44, docs/model.md §3.1).
 
     m c dT/dt = i^2 R(xi) - G(T) (T - T_amb) - m L_h dxi/dt
 
@@ -267,6 +267,37 @@ def enthalpy_step_1(th, kin, e, T, xi, i, h, sA=0.0, sM=0.0):
 
 
 # ------------------------------------------------------------------ array forms (analysis, tests)
+@njit_inline
+def substep_1(th, kin, e, T, xi, i, h, sA, sM, linear):
+    """One thermal sub-step at constant current i, the kinetics with it: the exact closed
+    form (``linear``: R, h constant and no latent heat; xi by the hysteretic update at the
+    new T) or :func:`enthalpy_step_1`. ``sA`` / ``sM`` (K) shift As, Af / Ms, Mf (the stress
+    shift of docs/model.md §3.2, frozen over the sub-step). Returns (T, xi, joule_J,
+    convected_J, latent_J); on the closed-form path joule = i^2 R h and the convected and
+    latent terms are 0 (not accounted there)."""
+    if linear:
+        T1 = closed_form_1(th, e, T, i, h)
+        As, Af, Ms, Mf = shifted_1(kin, e, sA, sM)
+        return T1, kn.update_xi_1(xi, T1, As, Af, Ms, Mf), i * i * th.R_const[e] * h, 0.0, 0.0
+    return enthalpy_step_1(th, kin, e, T, xi, i, h, sA, sM)
+
+
+@njit_inline
+def substeps_1(th, kin, e, T, xi, i, h, n_sub, sA, sM, linear):
+    """``n_sub`` thermal sub-steps of :func:`substep_1` (the thermal half of one control step
+    of the kernel, with the stress shift held over the step); returns (T, xi, joule_J,
+    convected_J, latent_J), the energy terms summed over the sub-steps."""
+    J = 0.0
+    C = 0.0
+    L = 0.0
+    for _ in range(n_sub):
+        T, xi, dJ, dC, dL = substep_1(th, kin, e, T, xi, i, h, sA, sM, linear)
+        J += dJ
+        C += dC
+        L += dL
+    return T, xi, J, C, L
+
+
 @njit
 def _map_T(th, out, T, which, xi):
     for e in range(T.shape[0]):
@@ -306,12 +337,21 @@ def churchill_chu_h_W_m2K(T_K, T_amb_K, d_m):
     return np.vectorize(churchill_chu_h_1.py_func)(T, T_amb_K, d_m) if T.ndim else churchill_chu_h_1(float(T), T_amb_K, d_m)
 
 
+@njit
+def _closed_form_many(th, T, i, h):
+    out = np.empty(T.shape[0])
+    for e in range(T.shape[0]):
+        out[e] = closed_form_1(th, 0, T[e], i[e], h)
+    return out
+
+
 def step_closed_form(T_K, current_A, dt_s, coil, th):
-    """Exact closed-form step (array form of :func:`closed_form_1`)."""
-    mc = heat_capacity_J_K(coil, th)
-    G = th.h_W_m2K * coil.surface_area_m2
-    T_ss = th.T_amb_K + np.asarray(current_A) ** 2 * th.R_ohm / G
-    return T_ss + (np.asarray(T_K) - T_ss) * np.exp(-G * dt_s / mc)
+    """Exact closed-form step: the array form of :func:`closed_form_1` (broadcast over T
+    and the current)."""
+    T, i = np.broadcast_arrays(np.asarray(T_K, dtype=float), np.asarray(current_A, dtype=float))
+    out = _closed_form_many(thermal_k(coil, th), np.ascontiguousarray(T.ravel()), np.ascontiguousarray(i.ravel()),
+                            float(dt_s))
+    return out.reshape(T.shape)
 
 
 def step_enthalpy(T_K, xi, current_A, dt_s, coil, th, kin):
