@@ -433,6 +433,17 @@ def _evaluate_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--batch", type=positive_int, default=64, metavar="N",
                    help="episodes simulated together in one vector env (default: %(default)s)")
     p.add_argument("--no-progress", action="store_true", help="no progress bars (default: shown on a terminal)")
+    g = p.add_argument_group("Ray (docs/scaling.md)")
+    g.add_argument("--ray", nargs="?", const="local", metavar="ADDRESS",
+                   help="run the episodes as Ray tasks: without ADDRESS on an embedded local Ray sized to the "
+                        "machine, with 'auto' or ray://HOST:PORT on that cluster; the JSON is identical to the serial "
+                        "run's")
+    g.add_argument("--episodes-per-task", type=positive_int, metavar="N",
+                   help="episodes per Ray task (default: 1 for optimal, about 2 tasks per CPU for the baselines; "
+                        "a ppo policy always runs the serial run's --batch episodes per task)")
+    g.add_argument("--checkpoint", type=Path, metavar="FILE.json",
+                   help="with --ray: save every finished episode to FILE as it arrives and resume from it "
+                        "(default with --json: JSON's name with .episodes.json; removed after success)")
 
 
 def _progress(total: int, desc: str, off: bool):
@@ -457,6 +468,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     env_kwargs = ev.env_kwargs_for(args.preset, args.randomize, args.n_cycles, scene=args.scene)
     Outputs.check_file(args.json, "--json")   # before any work
     Outputs.check_dir(args.plots, "--plots")
+    checkpoint = _ray_checkpoint(args)
     if args.tune:
         return _evaluate_tune(args, env_kwargs)
     if not args.controller:
@@ -480,16 +492,19 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         for diff in controllers["ppo"].env_mismatch(env_kwargs):
             print(f"{PROG}: warning: the policy was trained on another task ({diff})", file=sys.stderr)
 
-    runs, summaries = [], {}
-    for n, ctrl in controllers.items():
-        bar = _progress(args.episodes, n, args.no_progress)
-        try:
-            run = ev.run_episodes(ctrl, episodes=args.episodes, seed=args.seed, env_kwargs=env_kwargs,
-                                  batch=args.batch, progress=bar, name=n)
-        finally:
-            bar.close()
-        runs.append(run)
-        summaries[n] = ev.summarize(run)
+    runs = []
+    if args.ray is not None:
+        runs = _evaluate_ray(args, controllers, env_kwargs, checkpoint)
+    else:
+        for n, ctrl in controllers.items():
+            bar = _progress(args.episodes, n, args.no_progress)
+            try:
+                run = ev.run_episodes(ctrl, episodes=args.episodes, seed=args.seed, env_kwargs=env_kwargs,
+                                      batch=args.batch, progress=bar, name=n)
+            finally:
+                bar.close()
+            runs.append(run)
+    summaries = {run.name: ev.summarize(run) for run in runs}
     rz = "randomized" if args.randomize else "not randomized"
     print(f"preset {args.preset}, {args.episodes} episodes (seeds {args.seed}..{args.seed + args.episodes - 1}, "
           f"{rz}), {runs[0].task.config.n_cycles} cycles each, T_max {runs[0].task.T_max_K - 273.15:g} °C; "
@@ -512,7 +527,45 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
                         f"({', '.join(p.name for p in written)})")
     for line in done:
         print(line)
+    if checkpoint is not None:
+        checkpoint.unlink(missing_ok=True)   # the outputs are written: nothing left to resume
     return 0
+
+
+def _ray_checkpoint(args: argparse.Namespace) -> Path | None:
+    """The --ray checkpoint file (checked before any work), or None."""
+    if args.ray is None:
+        for flag, v in (("--episodes-per-task", args.episodes_per_task), ("--checkpoint", args.checkpoint)):
+            if v is not None:
+                raise CLIError(f"{flag} needs --ray")
+        return None
+    from .distributed import check_address, require_ray
+
+    check_address(args.ray)
+    require_ray()
+    if args.tune:
+        raise CLIError("--ray does not run --tune")
+    path = args.checkpoint
+    if path is None and args.json is not None:
+        path = args.json.with_name(args.json.stem + ".episodes.json")
+    Outputs.check_file(path, "--checkpoint")
+    return path
+
+
+def _evaluate_ray(args: argparse.Namespace, controllers: dict, env_kwargs: dict, checkpoint: Path | None) -> list:
+    from .distributed import evaluate
+
+    if checkpoint is not None:
+        state = "resuming from" if checkpoint.exists() else "saving finished episodes to"
+        print(f"{PROG}: {state} {checkpoint} (run the same command again to resume)", file=sys.stderr)
+    bar = _progress(args.episodes * len(controllers), "ray", args.no_progress)
+    try:
+        runs = evaluate(controllers, episodes=args.episodes, seed=args.seed, env_kwargs=env_kwargs, batch=args.batch,
+                        episodes_per_task=args.episodes_per_task, progress=bar, checkpoint=checkpoint,
+                        address=None if args.ray == "local" else args.ray)
+    finally:
+        bar.close()
+    return list(runs.values())
 
 
 def _evaluate_tune(args: argparse.Namespace, env_kwargs: dict) -> int:

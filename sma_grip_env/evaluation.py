@@ -67,6 +67,7 @@ class EpisodeResult:
     steps: int = 0
     terminated: bool = False
     truncated: bool = False
+    plan_bounds_s: list[float] = field(default_factory=list)   # planned cycle times (optimal controller; inf: infeasible)
 
 
 @dataclass
@@ -112,7 +113,7 @@ def run_episodes(controller, *, episodes: int, seed: int = 0, env_kwargs: dict[s
     name = name or getattr(controller, "name", type(controller).__name__)
     batch = episodes if batch is None else int(batch)
     results: list[EpisodeResult] = []
-    kept_plans: list[Any] = []
+    kept_plans: list[list[Any]] = [[] for _ in range(episodes)]   # per episode, in cycle order
     trace = None
     base_task = None
     for start in range(0, episodes, batch):
@@ -142,7 +143,7 @@ def run_episodes(controller, *, episodes: int, seed: int = 0, env_kwargs: dict[s
             action = controller.act(o)
             for i, plan in getattr(controller, "plan_log", ())[n_log:]:
                 if not done[i]:       # plans for autoreset episodes after the evaluated one do not count
-                    kept_plans.append(plan)
+                    kept_plans[start + i].append(plan)
             obs, _, term, trunc, info = venv.step(action)
             live = ~done
             peak = np.where(live, np.maximum(peak, info["temperature_C"]), peak)
@@ -165,16 +166,28 @@ def run_episodes(controller, *, episodes: int, seed: int = 0, env_kwargs: dict[s
         venv.close()
         results.extend(EpisodeResult(seed=seeds[start + i], cycles=cycles[i], peak_temperature_C=float(peak[i]),
                                      episode_cost=float(cost[i]), steps=int(steps[i]), terminated=bool(term_f[i]),
-                                     truncated=bool(trunc_f[i])) for i in range(n))
+                                     truncated=bool(trunc_f[i]),
+                                     plan_bounds_s=[float(p.cycle_time_s) for p in kept_plans[start + i]])
+                       for i in range(n))
         if want_trace:
             trace = _trace_arrays(rows)
     run = EvalRun(name=name, controller=controller, episodes=results, task=base_task, env_kwargs=env_kwargs,
                   seed=seeds[0], trace=trace)
-    if kept_plans:
-        bounds = [p.cycle_time_s for p in kept_plans if p.feasible]
-        run.extra["cycle_time_bound_s_mean"] = float(np.mean(bounds)) if bounds else math.nan
-        run.extra["plans"] = kept_plans
+    if any(kept_plans):
+        run.extra.update(plan_extra(results))
+        run.extra["plans"] = [p for ep in kept_plans for p in ep]
     return run
+
+
+def plan_extra(episodes: Sequence[EpisodeResult]) -> dict[str, float]:
+    """``cycle_time_bound_s_mean``: the mean planned bound over the feasible plans, in
+    episode order (so that any split of the episodes into batches or tasks gives the
+    same number to the last bit); empty when no episode was planned."""
+    bounds = [b for ep in episodes for b in ep.plan_bounds_s]
+    if not bounds:
+        return {}
+    finite = [b for b in bounds if math.isfinite(b)]
+    return {"cycle_time_bound_s_mean": float(np.mean(finite)) if finite else math.nan}
 
 
 def _trace_arrays(rows) -> dict[str, np.ndarray]:

@@ -456,6 +456,9 @@ class OptimalController(Controller):
     name = "optimal"
     _CACHE: dict[Any, Plan] = {}
     _CACHE_MAX = 512
+    # optional cache shared by several processes, consulted after the local one:
+    # ``get(key) -> Plan | None`` and ``put(key, plan)`` (sma_grip_env.distributed's Ray store)
+    plan_store: Any = None
 
     def __init__(self, horizon_s: float = HORIZON_S, t_on_margin_s: float = 0.0) -> None:
         super().__init__()
@@ -480,8 +483,12 @@ class OptimalController(Controller):
             state = _state_from_obs(obs_row, task)
         key = (_key(task, state), self.horizon_s, self.t_on_margin_s)
         plan = self._CACHE.get(key)
+        if plan is None and self.plan_store is not None:
+            plan = self.plan_store.get(key)
         if plan is None:
             plan = plan_cycle(task, state, horizon_s=self.horizon_s, t_on_margin_s=self.t_on_margin_s)
+            if self.plan_store is not None:
+                self.plan_store.put(key, plan)
             if len(self._CACHE) >= self._CACHE_MAX:
                 self._CACHE.clear()
             self._CACHE[key] = plan
