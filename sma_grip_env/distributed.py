@@ -225,7 +225,12 @@ def _register_serializers(ray: Any) -> None:
 
 
 def _ppo_recipe(ctrl: Any) -> tuple[str, str]:
-    return str(Path(ctrl.path).resolve()), type(ctrl.model).__name__
+    from .controllers.ppo import REPO_ROOT
+
+    path = Path(ctrl.path)
+    if not path.exists() and not path.is_absolute():   # found from the repository root (PPOController)
+        path = REPO_ROOT / path
+    return str(path.resolve()), type(ctrl.model).__name__
 
 
 def _ppo_load(recipe: tuple[str, str]) -> Any:
