@@ -488,18 +488,20 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     if args.policy is not None and not args.policy.exists():
         raise CLIError(f"--policy {str(args.policy)!r} does not exist")
     controllers = {n: make_controller(n, policy=args.policy) for n in names}  # load policies before running
+    env_of = {n: env_kwargs for n in names}
     if "ppo" in controllers:
-        for diff in controllers["ppo"].env_mismatch(env_kwargs):
+        env_of["ppo"] = {**env_kwargs, **controllers["ppo"].interface_kwargs()}   # its decision interval, inputs
+        for diff in controllers["ppo"].env_mismatch(env_of["ppo"]):
             print(f"{PROG}: warning: the policy was trained on another task ({diff})", file=sys.stderr)
 
     runs = []
     if args.ray is not None:
-        runs = _evaluate_ray(args, controllers, env_kwargs, checkpoint)
+        runs = _evaluate_ray(args, controllers, env_of, checkpoint)
     else:
         for n, ctrl in controllers.items():
             bar = _progress(args.episodes, n, args.no_progress)
             try:
-                run = ev.run_episodes(ctrl, episodes=args.episodes, seed=args.seed, env_kwargs=env_kwargs,
+                run = ev.run_episodes(ctrl, episodes=args.episodes, seed=args.seed, env_kwargs=env_of[n],
                                       batch=args.batch, progress=bar, name=n)
             finally:
                 bar.close()
@@ -552,7 +554,7 @@ def _ray_checkpoint(args: argparse.Namespace) -> Path | None:
     return path
 
 
-def _evaluate_ray(args: argparse.Namespace, controllers: dict, env_kwargs: dict, checkpoint: Path | None) -> list:
+def _evaluate_ray(args: argparse.Namespace, controllers: dict, env_of: dict, checkpoint: Path | None) -> list:
     from .distributed import evaluate
 
     if checkpoint is not None:
@@ -560,7 +562,7 @@ def _evaluate_ray(args: argparse.Namespace, controllers: dict, env_kwargs: dict,
         print(f"{PROG}: {state} {checkpoint} (run the same command again to resume)", file=sys.stderr)
     bar = _progress(args.episodes * len(controllers), "ray", args.no_progress)
     try:
-        runs = evaluate(controllers, episodes=args.episodes, seed=args.seed, env_kwargs=env_kwargs, batch=args.batch,
+        runs = evaluate(controllers, episodes=args.episodes, seed=args.seed, env_kwargs_of=env_of, batch=args.batch,
                         episodes_per_task=args.episodes_per_task, progress=bar, checkpoint=checkpoint,
                         address=None if args.ray == "local" else args.ray)
     finally:

@@ -297,25 +297,37 @@ class Checkpoint:
         self.path.unlink(missing_ok=True)
 
 
-def fingerprint(controllers: Mapping[str, Any], seeds: Sequence[int], env_kwargs: dict[str, Any],
+def _env_of(controllers: Mapping[str, Any], env_kwargs: dict[str, Any] | None,
+            env_kwargs_of: Mapping[str, dict[str, Any]] | None) -> dict[str, dict[str, Any]]:
+    """Env options per controller: ``env_kwargs_of[name]`` where given, else ``env_kwargs``."""
+    of = dict(env_kwargs_of or {})
+    unknown = sorted(set(of) - set(controllers))
+    if unknown:
+        raise ValueError(f"env_kwargs_of: no controller named {', '.join(map(repr, unknown))}")
+    return {n: dict(of[n] if n in of else (env_kwargs or {})) for n in controllers}
+
+
+def fingerprint(controllers: Mapping[str, Any], seeds: Sequence[int], env_of: dict[str, dict[str, Any]],
                 batch: int) -> dict[str, Any]:
     """What the checkpoint of an evaluation must match to be resumed."""
     describe = {n: (c.describe() if hasattr(c, "describe") else str(c)) for n, c in controllers.items()}
+    plain = lambda v: v if isinstance(v, (bool, int, float, str)) or v is None else repr(v)  # noqa: E731
     return {"controllers": describe, "seeds": [int(s) for s in seeds],
-            "env_kwargs": {k: (v if isinstance(v, (bool, int, float, str)) or v is None else repr(v))
-                           for k, v in sorted(env_kwargs.items())},
+            "env_kwargs": {n: {k: plain(v) for k, v in sorted(kw.items())} for n, kw in env_of.items()},
             "batch": int(batch)}
 
 
 # ------------------------------------------------------------------ the driver
 def evaluate(controllers: Mapping[str, Any], *, episodes: int, seed: int = 0, seeds: Sequence[int] | None = None,
-             env_kwargs: dict[str, Any] | None = None, batch: int = ev.DEFAULT_BATCH,
+             env_kwargs: dict[str, Any] | None = None, env_kwargs_of: Mapping[str, dict[str, Any]] | None = None,
+             batch: int = ev.DEFAULT_BATCH,
              episodes_per_task: int | None = None, record_trace: bool = True, progress: Any = None,
              checkpoint: str | Path | None = None, max_retries: int = DEFAULT_RETRIES, address: str | None = None,
              num_cpus: int | None = None, stats: dict[str, Any] | None = None) -> dict[str, ev.EvalRun]:
     """Evaluate every controller on the same episodes with Ray (see the module docstring);
     returns ``{name: EvalRun}`` as ``run_episodes`` makes them (``extra`` without the
-    ``plans`` objects). ``progress`` (``update(n)``) counts finished episodes of all
+    ``plans`` objects). ``env_kwargs_of``: env options of some controllers by name, instead of
+    ``env_kwargs`` (e.g. a policy's own ``action_repeat``). ``progress`` (``update(n)``) counts finished episodes of all
     controllers; ``stats`` (a dict) receives the tasks' count and the plan store's counts."""
     if not (isinstance(episodes, (int, np.integer)) and not isinstance(episodes, bool) and episodes >= 1):
         raise ValueError(f"episodes must be an integer >= 1, got {episodes!r}")
@@ -327,13 +339,15 @@ def evaluate(controllers: Mapping[str, Any], *, episodes: int, seed: int = 0, se
     if episodes_per_task is not None and int(episodes_per_task) < 1:
         raise ValueError(f"episodes_per_task must be >= 1, got {episodes_per_task!r}")
     address = check_address(address)
-    env_kwargs = dict(env_kwargs or {})
-    ckpt = Checkpoint(checkpoint, fingerprint(controllers, seeds, env_kwargs, batch)) if checkpoint else None
+    env_of = _env_of(controllers, env_kwargs, env_kwargs_of)
+    ckpt = Checkpoint(checkpoint, fingerprint(controllers, seeds, env_of, batch)) if checkpoint else None
     from .envs.vector_env import SMAGripVectorEnv
 
-    probe = SMAGripVectorEnv(num_envs=1, **env_kwargs)   # the nominal task (and bad env options fail here)
-    base_task = probe.base_task
-    probe.close()
+    base_task = {}
+    for name, kw in env_of.items():   # the nominal tasks (and bad env options fail here, before Ray starts)
+        probe = SMAGripVectorEnv(num_envs=1, **kw)
+        base_task[name] = probe.base_task
+        probe.close()
     done = {n: (ckpt.done(n) if ckpt else set()) for n in controllers}
     results: dict[str, dict[int, ev.EpisodeResult]] = {n: (dict(ckpt.episodes[n]) if ckpt else {}) for n in controllers}
     traces: dict[str, Any] = {n: (ckpt.traces.get(n) if ckpt else None) for n in controllers}
@@ -356,7 +370,7 @@ def evaluate(controllers: Mapping[str, Any], *, episodes: int, seed: int = 0, se
                 if set(chunk) <= done[name]:
                     continue
                 first = want_trace and chunk[0] == seeds[0]
-                pending[task_fn.remote(ref, chunk, env_kwargs, first, store)] = (name, chunk)
+                pending[task_fn.remote(ref, chunk, env_of[name], first, store)] = (name, chunk)
         if stats is not None:
             stats["tasks"] = len(pending)
         try:
@@ -392,7 +406,7 @@ def evaluate(controllers: Mapping[str, Any], *, episodes: int, seed: int = 0, se
     runs = {}
     for name, ctrl in controllers.items():
         eps = [results[name][s] for s in seeds]
-        run = ev.EvalRun(name=name, controller=ctrl, episodes=eps, task=base_task, env_kwargs=env_kwargs,
+        run = ev.EvalRun(name=name, controller=ctrl, episodes=eps, task=base_task[name], env_kwargs=env_of[name],
                          seed=seeds[0], trace=traces[name] if record_trace else None)
         run.extra.update(ev.plan_extra(eps))
         runs[name] = run
