@@ -219,7 +219,7 @@ def summarize(results, sweep_dir: Path, total: int) -> list[dict[str, Any]]:
         trial_id = res.metrics.get("trial_id", trial) if res.metrics else trial
         out.append({
             "trial": trial_id,
-            "config": " ".join(f"{k}={_fmt(v)}" for k, v in sorted(res.config.items())),
+            "config": " ".join(f"{k}={_fmt(v)}" for k, v in sorted((res.config or {}).items())),
             "best_cycle_time_s": best["cycle_time_s_mean"] if best else None,
             "overheat_episodes": best["overheat_episodes"] if best else None,
             "episodes": best["episodes"] if best else None,
@@ -227,8 +227,8 @@ def summarize(results, sweep_dir: Path, total: int) -> list[dict[str, Any]]:
             "best_timesteps": best["timesteps"] if best else None,
             "timesteps": rows[-1]["timesteps"] if rows else 0,
             "objective_s": min((r["objective_s"] for r in rows), default=None),
-            "status": "error" if res.error else ("finished" if rows and rows[-1]["timesteps"] >= total
-                                                 else "stopped early"),
+            "status": ("error" if res.error else "not run" if not rows
+                       else "finished" if rows[-1]["timesteps"] >= total else "stopped early"),
             "run_dir": str((sweep_dir / str(trial_id)).relative_to(sweep_dir.parent)),
         })
     out.sort(key=lambda r: (math.inf if r["objective_s"] is None else r["objective_s"], r["trial"]))
@@ -272,7 +272,9 @@ def sweep(args: Args) -> list[dict[str, Any]]:
     total = int(args.total_timesteps or space.args.get("total_timesteps") or cfg.n_timesteps)
     started = False
     if not ray.is_initialized():
-        ray.init(address=args.address or None, include_dashboard=False, log_to_driver=False)
+        from sma_grip_env.distributed import check_address, init_ray
+
+        init_ray(check_address(args.address or None))
         started = True
     try:
         ray.cloudpickle.register_pickle_by_value(sys.modules[__name__])   # the trainable, also when imported by path

@@ -78,20 +78,37 @@ def require_ray() -> None:
         raise ValueError("--ray needs Ray: pip install -c constraints.txt -e '.[ray]'") from None
 
 
+def init_ray(address: str | None = None, num_cpus: int | None = None) -> None:
+    """``ray.init`` for our commands: a local Ray (``address`` None; ``num_cpus`` None = every
+    CPU) or the cluster at ``address``. A local Ray's workers run at the caller's niceness
+    (``RAY_worker_niceness=0``, as Ray sets for job drivers; Ray's default adds 15), so that
+    ``nice -n 10 ... --ray`` competes for the CPUs like the serial ``nice -n 10 ...``."""
+    import os
+
+    import ray
+
+    if address is not None:
+        ray.init(address=address, log_to_driver=False)
+        return
+    before = os.environ.get("RAY_worker_niceness")
+    os.environ.setdefault("RAY_worker_niceness", "0")
+    try:
+        ray.init(num_cpus=num_cpus, include_dashboard=False, log_to_driver=False)
+    finally:
+        if before is None:
+            os.environ.pop("RAY_worker_niceness", None)
+
+
 @contextmanager
 def ray_session(address: str | None = None, num_cpus: int | None = None) -> Iterator[Any]:
     """The ``ray`` module, initialized: the running Ray if there is one (left running),
-    else a new local one (``address`` None, ``num_cpus`` None = every CPU) or a connection
-    to the cluster at ``address``, shut down at the end."""
+    else :func:`init_ray`, shut down at the end."""
     import ray
 
     if ray.is_initialized():
         yield ray
         return
-    if address is None:
-        ray.init(num_cpus=num_cpus, include_dashboard=False, log_to_driver=False)
-    else:
-        ray.init(address=address, log_to_driver=False)
+    init_ray(address, num_cpus)
     try:
         yield ray
     finally:
@@ -390,12 +407,12 @@ def evaluate(controllers: Mapping[str, Any], *, episodes: int, seed: int = 0, se
                     ckpt.add(name, eps, trace)
                 if progress is not None:
                     progress.update(len(eps))
-        finally:
+            if store is not None and stats is not None:
+                stats.update(ray.get(store.stats.remote()))
+        finally:   # also on an interrupt: the finished episodes are in the checkpoint
             for ref in pending:
                 ray.cancel(ref, force=True)
             if store is not None:
-                if stats is not None:
-                    stats.update(ray.get(store.stats.remote()))
                 ray.kill(store)
     if failed:
         parts = [f"{name} seeds {', '.join(map(str, chunk))}: {msg}" for name, chunk, msg in failed]
