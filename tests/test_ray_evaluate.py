@@ -80,11 +80,12 @@ def test_ppo_identical_to_serial(local_ray):
 
 
 def test_optimal_plan_made_once(local_ray):
-    """Without randomization every episode is the same: two concurrent tasks, one plan."""
+    """Without randomization every episode is the same: two tasks, one plan made (the other
+    task gets it from the store, or from its worker's own cache if it ran second there)."""
     kw = ev.env_kwargs_for("default", False, 1)
     stats: dict = {}
     on_ray = dist.evaluate({"optimal": make_controller("optimal")}, episodes=2, seed=0, env_kwargs=kw, stats=stats)
-    assert stats["tasks"] == 2 and stats["computed"] == 1 and stats["served"] == 1
+    assert stats["tasks"] == 2 and stats["computed"] == 1 and stats["served"] <= 1 and stats["pending"] == 0
     serial = {"optimal": ev.run_episodes(make_controller("optimal"), episodes=2, seed=0, env_kwargs=kw,
                                          name="optimal")}
     assert _json(on_ray) == _json(serial)
@@ -168,3 +169,15 @@ def test_cli_errors(extra, message, capsys):
     code = main(["evaluate", "--controller", "pwm", "--episodes", "1", *ONE_CYCLE, *extra])
     err = capsys.readouterr().err
     assert code == 2 and err.count("\n") == 1 and message in err and "Traceback" not in err
+
+
+def test_core_does_not_import_ray():
+    """Issue 17: the env, the evaluation and the CLI's serial path run without Ray."""
+    import subprocess
+
+    code = ("import sys, gymnasium as gym, sma_grip_env\n"
+            "from sma_grip_env import evaluation, cli\n"
+            "e = gym.make('sma_grip_env:SMAGrip-v0'); e.reset(seed=0); e.step(e.action_space.sample())\n"
+            "print(sorted(m for m in sys.modules if m == 'ray' or m.startswith('ray.')))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True)
+    assert out.stdout.strip() == "[]"
