@@ -30,7 +30,8 @@ from sma_grip_env.envs.vector_env import SMAGripVectorEnv  # noqa: E402
 OUT = ROOT / "tests" / "data" / "env_reference.npz"
 
 # the reward weights the data were recorded with (the defaults until issue 18 turned the shaping off)
-RECORDED_REWARD = dict(shaping=1.0, shaping_thermal=1.0, shaping_gamma=1.0)
+# and the thermal potential of then (warmth 1 at As; Af since issue 13)
+RECORDED_REWARD = dict(shaping=1.0, shaping_thermal=1.0, shaping_gamma=1.0, shaping_thermal_to="As")
 # the default preset the data were recorded with (before the second fidelity pass refitted it):
 # passed explicitly, like the reward weights
 FIRST_PASS_DEFAULT = str(ROOT / "tests" / "data" / "default_first_pass.yaml")
@@ -47,7 +48,7 @@ SINGLE = {
     "default_quasistatic": (dict(preset=FIRST_PASS_DEFAULT, scene="quasistatic", n_cycles=2, t_hold_s=0.3, max_episode_s=30.0,
                                  reward=RECORDED_REWARD), {}, 2000, 5),
     "default_damage": (dict(preset=FIRST_PASS_DEFAULT, T_max_C=102.0, T_damage_C=106.0, max_episode_s=3.0,
-                            reward=dict(energy=0.3, shaping=0.5, shaping_thermal=2.0, shaping_gamma=1.0)), {}, 400, 6),
+                            reward=dict(energy=0.3, shaping=0.5, shaping_thermal=2.0, shaping_gamma=1.0, shaping_thermal_to="As")), {}, 400, 6),
     "default_hot_start": (dict(preset=FIRST_PASS_DEFAULT, n_cycles=1, t_hold_s=0.2, max_episode_s=12.0, dt_s=0.03, reward=RECORDED_REWARD),
                           {"initial_temperature_C": 95.0}, 800, 7),
 }

@@ -85,7 +85,7 @@ def test_reward_weights_out_of_range_are_refused(reward):
 
 
 def test_largest_reward_weights_give_finite_rewards():
-    big = {k: 1e6 for k in L.REWARD if k != "shaping_gamma"} | {"shaping_gamma": 1.0}  # shaping needs its gamma
+    big = {k: 1e6 for k, lim in L.REWARD.items() if k != "shaping_gamma" and lim.kind == "real"} | {"shaping_gamma": 1.0}
     env = SMAGripEnv(reward=big, T_max_C=100.0, T_damage_C=110.0, max_episode_s=5.0, I_max_A=L.CURRENT_LIMIT_A)
     env.reset(seed=0)
     for _ in range(250):

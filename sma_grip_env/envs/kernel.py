@@ -111,7 +111,7 @@ def _param_row(Pe, p):
 
 @njit
 def _excursion(x, r):
-    return r[0] * x[X_Q] + r[1] * (x[X_Q + 1] - x[X_Q]) + r[2] * (x[X_Q + 2] - x[X_Q + 1])
+    return fg.excursion_1(x[X_Q], x[X_Q + 1] - x[X_Q], x[X_Q + 2] - x[X_Q + 1], r)
 
 
 @njit_inline

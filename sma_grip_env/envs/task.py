@@ -1,4 +1,4 @@
-"""The grip-cycle task (SPEC §5), batched: configuration, thresholds, bookkeeping, reward.
+"""The grip-cycle task (the env docstring; docs/controllers.md), batched: configuration, thresholds, bookkeeping, reward.
 
 One implementation of the task logic serves the single env (batch of one) and the vector
 env. Physics comes from :mod:`sma_grip_env.system`; this module adds only the command
@@ -58,6 +58,7 @@ class RewardWeights:
     damage: float = 10.0       # one-off penalty when the damage temperature ends the episode,
                                # on top of time * max_episode_s (so that ending early never pays)
     shaping_gamma: float | None = None  # the agent's discount; required when shaping is on
+    shaping_thermal_to: str = "Af"     # warmth 1 at this transformation temperature ("Af" or "As")
 
     def __post_init__(self) -> None:
         check_fields(self)  # types and ranges: params/limits.py REWARD
@@ -218,7 +219,7 @@ def compile_task(config: TaskConfig, preset: Preset | None = None, limits_from: 
     kin = pre.params.kinetics
     T_max = kin.Af_K + 30.0 if config.T_max_C is None else config.T_max_C + KELVIN_OFFSET
     T_dmg = T_max + 100.0 if config.T_damage_C is None else config.T_damage_C + KELVIN_OFFSET
-    warm = (pre.params.thermal.T_amb_K, kin.Af_K)
+    warm = (pre.params.thermal.T_amb_K, kin.Af_K if config.reward.shaping_thermal_to == "Af" else kin.As_K)
     if limits_from is not None:
         T_max, T_dmg = limits_from.T_max_K, limits_from.T_damage_K
         warm = (limits_from.warm_from_K, limits_from.warm_to_K)
@@ -523,7 +524,8 @@ def potential(phase, cycle, excursion_m, T_K, task: Task):
     """Shaping potential phi, increasing along a good cycle and never dropping at a phase change.
 
     With u = shaping * closure_progress + shaping_thermal * warmth (warmth 0 at the nominal
-    ambient, 1 at the nominal Af and above: the shaping leads the wire to where it has
+    ambient, 1 at the nominal Af and above (``shaping_thermal_to="As"``: As, the ramp before
+    issue 13): the shaping leads the wire to where it has
     transformed and says nothing about heating further — the time-optimal pulse peaks just
     above Af (docs/controllers.md); while releasing, every kelvin the wire cools from Af pays,
     where a ramp that ended at As left the first seconds of the cooling unpaid and taught

@@ -145,6 +145,8 @@ TASK: dict[str, Limit] = {
 
 _W = "per-second penalty weight; above 1e6 the reward loses the other terms to round-off"
 REWARD: dict[str, Limit] = {
+    "shaping_thermal_to": Limit(kind="choice", choices=("Af", "As"), why="the thermal shaping's warmth reaches 1 "
+                                "at this nominal transformation temperature (As: the potential before issue 13)"),
     "time": Limit(0.0, 1e6, _W),
     "overheat": Limit(0.0, 1e6, _W),
     "not_held": Limit(0.0, 1e6, _W),
