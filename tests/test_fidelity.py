@@ -210,7 +210,7 @@ def test_thesis_env_bit_identical_to_the_first_pass():
     import sma_grip_env  # noqa: F401
 
     rec = np.load(Path(__file__).parent / "data" / "thesis_first_pass.npz")
-    old_reward = dict(shaping=1.0, shaping_thermal=1.0, shaping_gamma=1.0)
+    old_reward = dict(shaping=1.0, shaping_thermal=1.0, shaping_gamma=1.0, shaping_thermal_to="As")  # the potential of then
     for scene in ("full", "fast", "quasistatic"):
         env = gym.make("sma_grip_env:SMAGripThesis-v0", scene=scene, reward=old_reward)
         obs, _ = env.reset(seed=3)
