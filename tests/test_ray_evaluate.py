@@ -28,7 +28,7 @@ ONE_CYCLE = ["--n-cycles", "1", "--no-progress"]
 
 @pytest.fixture(scope="module")
 def local_ray():
-    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    dist.init_ray(num_cpus=2)   # ray.init(num_cpus=2, ...), workers at our niceness
     ray.cloudpickle.register_pickle_by_value(sys.modules[__name__])   # the test controllers below, in the workers
     yield ray
     ray.shutdown()

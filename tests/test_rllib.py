@@ -14,10 +14,11 @@ pytest.importorskip("ray.rllib")
 def test_ppo_trains_with_two_env_runners():
     from ray.rllib.utils.metrics import ENV_RUNNER_RESULTS, LEARNER_RESULTS, NUM_ENV_STEPS_SAMPLED_LIFETIME
 
+    from sma_grip_env.distributed import init_ray
     from sma_grip_env.rllib import ENV_ID, ppo_config, register
 
     assert register() == ENV_ID
-    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    init_ray(num_cpus=2)   # ray.init(num_cpus=2, ...), workers at our niceness
     try:
         config = ppo_config(num_env_runners=2, num_envs_per_env_runner=2, env_config={"n_cycles": 1},
                             train_batch_size=400, minibatch_size=100, num_epochs=1, rollout_fragment_length=100)

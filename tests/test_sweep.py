@@ -91,7 +91,9 @@ def test_two_trial_sweep_then_resume(tmp_path):
         "args": {"eval_every": 1024, "eval_episodes": 2, "checkpoint_every": 100000},
         "space": {"args.seed": {"grid": [0, 1]}}, "scheduler": {"fifo": {}}}))
     args = sw.Args(space=str(space), runs_dir=str(tmp_path / "runs"))
-    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    from sma_grip_env.distributed import init_ray
+
+    init_ray(num_cpus=2)   # ray.init(num_cpus=2, ...), workers at our niceness
     try:
         rows = sw.sweep(args)
         assert len(rows) == 2 and {r["status"] for r in rows} == {"finished"}
