@@ -70,7 +70,7 @@ def test_chunks():
 
 def test_ppo_identical_to_serial(local_ray):
     """A PPO policy (batch-dependent rounding) runs the serial run's batches as tasks."""
-    kw = ev.env_kwargs_for("default", True, 1)
+    kw = ev.env_kwargs_for("default", True, 1, max_episode_s=8.0)
     ppo = lambda: make_controller("ppo", policy="runs/ppo-default-rand")  # noqa: E731
     serial = {"ppo": ev.run_episodes(ppo(), episodes=3, seed=1, env_kwargs=kw, batch=2, name="ppo")}
     stats: dict = {}
@@ -79,6 +79,7 @@ def test_ppo_identical_to_serial(local_ray):
     assert _json(on_ray) == _json(serial)
 
 
+@pytest.mark.slow   # two plans of the optimal planner (~15 s each), serial and on Ray
 def test_optimal_plan_made_once(local_ray):
     """Without randomization every episode is the same: two tasks, one plan made (the other
     task gets it from the store, or from its worker's own cache if it ran second there)."""
