@@ -70,8 +70,9 @@ def test_chunks():
 
 def test_ppo_identical_to_serial(local_ray):
     """A PPO policy (batch-dependent rounding) runs the serial run's batches as tasks."""
-    kw = ev.env_kwargs_for("default", True, 1, max_episode_s=8.0)
     ppo = lambda: make_controller("ppo", policy="runs/ppo-default-rand")  # noqa: E731
+    # the policy's interface (action_repeat, markov_observation, release_interlock), as sma-grip evaluate runs it
+    kw = {**ev.env_kwargs_for("default", True, 1, max_episode_s=8.0), **ppo().interface_kwargs()}
     serial = {"ppo": ev.run_episodes(ppo(), episodes=3, seed=1, env_kwargs=kw, batch=2, name="ppo")}
     stats: dict = {}
     on_ray = dist.evaluate({"ppo": ppo()}, episodes=3, seed=1, env_kwargs=kw, batch=2, stats=stats)
