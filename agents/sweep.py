@@ -27,7 +27,6 @@ kept, unfinished ones start again (train_ppo has no mid-run checkpoint to resume
 
 from __future__ import annotations
 
-import argparse
 import csv
 import dataclasses
 import importlib.util
@@ -306,14 +305,7 @@ def sweep(args: Args) -> list[dict[str, Any]]:
 
 
 def parse_args(argv=None) -> Args:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    for f in dataclasses.fields(Args):
-        flag = "--" + f.name.replace("_", "-")
-        if f.type in ("bool", bool):
-            p.add_argument(flag, action=argparse.BooleanOptionalAction, default=f.default)
-        else:
-            p.add_argument(flag, type=type(f.default), default=f.default)
-    return Args(**vars(p.parse_args(argv)))
+    return _load_train_ppo().parse_dataclass(Args, __doc__.splitlines()[0], argv)
 
 
 def main(argv=None) -> int:

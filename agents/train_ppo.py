@@ -226,15 +226,21 @@ def repo_relative(path: str | Path) -> str:
         return str(path)
 
 
-def parse_args(argv=None) -> Args:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    for f in dataclasses.fields(Args):
+def parse_dataclass(cls, description: str, argv=None):
+    """``cls`` (a dataclass of defaults) from the command line: ``--flag-name`` per field,
+    ``--x / --no-x`` for bools (the one-file scripts' parser; agents/sweep.py uses it too)."""
+    p = argparse.ArgumentParser(description=description)
+    for f in dataclasses.fields(cls):
         flag = "--" + f.name.replace("_", "-")
         if f.type in ("bool", bool):
             p.add_argument(flag, action=argparse.BooleanOptionalAction, default=f.default)
         else:
             p.add_argument(flag, type=type(f.default), default=f.default)
-    return Args(**vars(p.parse_args(argv)))
+    return cls(**vars(p.parse_args(argv)))
+
+
+def parse_args(argv=None) -> Args:
+    return parse_dataclass(Args, __doc__.splitlines()[0], argv)
 
 
 def evaluate_policy(model, vecnorm, env_kwargs: dict, n_episodes: int, seed: int, randomize: bool) -> dict[str, Any]:
