@@ -101,6 +101,24 @@ def build_model(params: ModelParams, scene: str | Scene = "full") -> Model:
                  linear_thermal=thermal.is_linear(th), relax=bool(np.any(fm.K_relax > 0)))
 
 
+def same_mechanics(a: ModelParams, b: ModelParams) -> bool:
+    """The same finger, coil and force law (identity first: a randomized draw shares them)."""
+    return all(x is y or x == y for x, y in ((a.finger, b.finger), (a.coil, b.coil), (a.force, b.force)))
+
+
+def with_thermal_params(model: Model, params: ModelParams) -> Model:
+    """``build_model(params, model.scene)`` for params that differ from the model's only in
+    the thermal and kinetics blocks (domain randomization): the finger, the force law and
+    the static-equilibrium checks are reused, the thermal parts rebuilt as build_model does."""
+    old = model.params
+    if not same_mechanics(params, old):
+        raise ValueError("with_thermal_params: only thermal and kinetics parameters may differ")
+    th = params.thermal if model.scene.latent_heat else dataclasses.replace(params.thermal, latent_heat_J_kg=0.0)
+    return model._replace(params=params, thermal=thermal.thermal_k(params.coil, th),
+                          kinetics=thermal.kinetics_k(params.kinetics, coil=params.coil),
+                          linear_thermal=thermal.is_linear(th))
+
+
 @njit
 def _equilibrium_status(xi, theta0, fm, fo):
     return fg.static_equilibrium_status_1(tendon_force_of_excursion_1, (xi, fo), theta0, fm)

@@ -16,11 +16,13 @@ def test_speed_rows_and_table(monkeypatch):
     names = [r.name for r in rows]
     assert names[:3] == ["Pendulum-v1", "SMAGrip-v0 scene=fast",
                          "SMAGrip-v0 scene=full, no compliance/contact/stress shift"]  # what the new terms cost
-    assert names[3] == "SMAGrip-v0 vector scene=full threads=1"
-    assert names[4] == "SMAGrip-v0 vector scene=full threads=2"  # the threaded step
+    assert names[3] == "SMAGrip-v0 randomized reset (resets/s)"
+    assert names[4] == "SMAGrip-v0 vector scene=full threads=1"
+    assert names[5] == "SMAGrip-v0 vector scene=full threads=2"  # the threaded step
     assert all(r.env_steps_per_s > 0 and r.peer_env_steps_per_s > 0 for r in rows)
     assert all(r.ratio_min <= r.ratio <= r.ratio_max for r in rows)
-    assert [r.peer for r in rows] == ["CartPole-v1"] * 3 + ["CartPole-v1 vector"] * 2
+    assert [r.peer for r in rows] == ["CartPole-v1"] * 3 + ["SMAGrip-v0 nominal reset (resets/s)"] + \
+        ["CartPole-v1 vector"] * 2
     table = speed.markdown(rows)
     assert table.count("\n") == len(rows) + 1 and "ratio (median of rounds)" in table
 

@@ -690,3 +690,31 @@ def test_shaping_is_an_opt_in_with_the_agents_discount():
     shaped = {"reward": {"shaping": 1.0, "shaping_thermal": 1.0, "shaping_gamma": 0.99}}
     _, rewards, _ = _branch_returns(0.99, 2, "closing", {}, **shaped)
     assert rewards.max() > 0.0
+
+
+@pytest.mark.parametrize("preset", ["default", "thesis"])
+def test_randomized_task_reuses_the_stroke_exactly(preset):
+    """A randomized reset reuses the nominal stroke and packed shared parameters (the draw
+    touches thermal and kinetic parameters only); compiled from scratch, the same draw gives
+    bit-identical thresholds, model tuples and packed arrays (issue 13: resets <= 2x nominal)."""
+    from sma_grip_env.envs import kernel as K
+    from sma_grip_env.envs import task as tk
+
+    cfg = tk.TaskConfig.from_kwargs(preset=preset, randomization=True)
+    base = tk.compile_task(cfg)
+    rng = np.random.default_rng(3)
+    for _ in range(4):
+        pre, _ = tk.sample_preset(base.preset, cfg.randomization, rng)
+        fast, full = tk.compile_task(cfg, pre, limits_from=base), tk.compile_task(cfg, pre)
+        assert fast.model.finger is base.model.finger  # the fast path was taken
+        for f in ("excursion_open_m", "excursion_full_m", "closed_m", "hold_m", "open_m"):
+            assert getattr(fast, f) == getattr(full, f), f
+        assert fast.model.linear_thermal == full.model.linear_thermal and fast.model.params == full.model.params
+        for block in ("thermal", "kinetics"):
+            a, b = getattr(fast.model, block), getattr(full.model, block)
+            assert all(np.array_equal(np.asarray(x), np.asarray(y)) for x, y in zip(a, b)), block
+        # the shared row holds the nominal constraint (limits_from) and the same finger/thresholds
+        assert (fast.T_max_K, fast.T_damage_K) == (base.T_max_K, base.T_damage_K) != (full.T_max_K, full.T_damage_K)
+        assert np.array_equal(K.pack_shared(fast), K.pack_shared(base._replace(model=full.model)))
+        assert np.array_equal(K.pack_env(fast.model.thermal, fast.model.kinetics),
+                              K.pack_env(full.model.thermal, full.model.kinetics))

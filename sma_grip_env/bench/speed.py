@@ -3,6 +3,7 @@
 Ratios (ours / peer) are what the targets are stated in: the default scene's single env
 >= 0.5x CartPole-v1, the vector env >= 0.2x vectorized CartPole at 1024 envs. Actions are
 pre-sampled so that only ``step`` is timed; episodes that end are reset (not timed apart).
+A row of its own times a randomized ``reset()`` against a nominal one (resets per second).
 
 Paired rounds: this machine's speed drifts by tens of percent between seconds (a shared
 virtual machine), so every round times one pass of the peer and, right after it, one pass
@@ -92,6 +93,22 @@ class _Vector:
         return len(self.actions) * self.venv.num_envs / (time.perf_counter() - t0)
 
 
+class _Resets:
+    """One single env's ``reset()`` (nominal or randomized); :meth:`rate` times resets per second."""
+
+    def __init__(self, env: gym.Env, resets: int, seed: int = 0) -> None:
+        self.env, self.resets = env, resets
+        env.reset(seed=seed)
+        for _ in range(min(20, resets)):  # warm-up
+            env.reset()
+
+    def rate(self) -> float:
+        t0 = time.perf_counter()
+        for _ in range(self.resets):
+            self.env.reset()
+        return self.resets / (time.perf_counter() - t0)
+
+
 def _paired(peer, peer_name: str, subjects: list[tuple[str, int, object]], rounds: int) -> list[SpeedRow]:
     """Rows for ``subjects`` (name, num_envs, timer) against ``peer``, timed in paired rounds."""
     peer_rates, rates = [], [[] for _ in subjects]
@@ -130,6 +147,11 @@ def run(steps: int = 20000, vector_steps: int = 100, scenes=("full", "fast", "qu
         singles.append(("SMAGrip-v0 scene=full, no compliance/contact/stress shift", 1,
                         _Single(gym.make("sma_grip_env:SMAGrip-v0", preset=str(plain)), steps)))
     rows = _paired(cart, "CartPole-v1", singles, rounds)
+    # a randomized reset beside a nominal one (issue 13: at most 2x; rates here are resets/s)
+    resets = max(1, steps // 100)
+    rows += _paired(_Resets(gym.make("sma_grip_env:SMAGrip-v0"), resets), "SMAGrip-v0 nominal reset (resets/s)",
+                    [("SMAGrip-v0 randomized reset (resets/s)", 1,
+                      _Resets(gym.make("sma_grip_env:SMAGrip-v0", randomization=True), resets))], rounds)
     for n in vector_sizes:
         cv = _Vector(gym.make_vec("CartPole-v1", num_envs=n, vectorization_mode="vector_entry_point"),
                      10 * vector_steps)  # ~1/10 of our pass: long enough to time

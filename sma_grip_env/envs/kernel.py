@@ -80,7 +80,7 @@ def pack_env(th: thermal.ThermalK, kin: thermal.KineticsK) -> np.ndarray:
     cols = [th[thermal.ThermalK._fields.index(f)] for f in _TH_FLOATS]
     cols += [np.full(n, float(th.conv_mode)), np.full(n, float(th.res_mode))]
     cols += list(kin)
-    return np.ascontiguousarray(np.stack([np.asarray(c, dtype=float) for c in cols], axis=-1))
+    return np.ascontiguousarray(np.array([np.asarray(c, dtype=float) for c in cols]).T)
 
 
 @njit

@@ -26,7 +26,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from .. import system as S
-from ..params import KELVIN_OFFSET, ParameterError, Preset, UnknownParameterError, load_preset, override
+from ..params import KELVIN_OFFSET, ParameterError, Preset, Source, UnknownParameterError, load_preset
 from ..params.base import check_fields
 from ..physics._jit import njit
 
@@ -205,11 +205,18 @@ def compile_task(config: TaskConfig, preset: Preset | None = None, limits_from: 
     pre = preset or load_preset(config.preset)
     if limits_from is None:
         check_randomization(pre, config.randomization)
+    base = None if limits_from is None else limits_from.preset.params
     try:
-        model = S.build_model(pre.params, config.scene)
-        ex0 = float(S.fg.tendon_excursion(S.equilibrium_theta(0.0, model), model.finger))
-        ex1 = float(S.fg.tendon_excursion(S.theta_after_holding(1.0, config.stroke_reference_s, model),
-                                          model.finger))
+        if base is not None and S.same_mechanics(base, pre.params):
+            # randomization touches the thermal and kinetic parameters only: the finger's
+            # cold equilibrium and austenitic stroke (force law and flexures) are the same
+            model = S.with_thermal_params(limits_from.model, pre.params)
+            ex0, ex1 = limits_from.excursion_open_m, limits_from.excursion_full_m
+        else:
+            model = S.build_model(pre.params, config.scene)
+            ex0 = float(S.fg.tendon_excursion(S.equilibrium_theta(0.0, model), model.finger))
+            ex1 = float(S.fg.tendon_excursion(S.theta_after_holding(1.0, config.stroke_reference_s, model),
+                                              model.finger))
     except (ParameterError, FloatingPointError) as exc:
         raise ParameterError(f"{_preset_label(pre)}: {exc}") from None
     if not ex1 > ex0 + 1e-3:
@@ -256,20 +263,28 @@ def check_randomization(base: Preset, rnd: Randomization) -> None:
             raise ParameterError(f"randomization: at the corner {at} of preset {base.name!r}: {exc}") from None
 
 
+_RANDOMIZED = Source("domain randomization", "assumed", "drawn at reset from TaskConfig.randomization")
+
+
 def randomized_preset(base: Preset, s: dict[str, float]) -> Preset:
-    """The preset with the randomized values ``s`` (see :class:`Randomization`) applied."""
+    """The preset with the randomized values ``s`` (see :class:`Randomization`) applied.
+
+    Built with ``dataclasses.replace`` (the blocks' own checks run on every draw, as for any
+    preset) rather than :func:`override`, whose key checks a draw of known keys does not need."""
     th, kin = base.params.thermal, base.params.kinetics
     d = s["transformation_offset_K"]
-    pre = override(base, {
-        "thermal": {"convection_scale": th.convection_scale * s["convection_scale"],
-                    "h_W_m2K": th.h_W_m2K * s["convection_scale"],
-                    "R_ohm": th.R_ohm * s["resistance_scale"],
-                    "resistivity_M_ohm_m": th.resistivity_M_ohm_m * s["resistance_scale"],
-                    "resistivity_A_ohm_m": th.resistivity_A_ohm_m * s["resistance_scale"],
-                    "T_amb_K": th.T_amb_K + s["T_amb_offset_K"]},
-        "kinetics": {"As_K": kin.As_K + d, "Af_K": kin.Af_K + d, "Ms_K": kin.Ms_K + d, "Mf_K": kin.Mf_K + d},
-    }, name=f"{base.name}+randomized")
-    return pre
+    thv = {"convection_scale": th.convection_scale * s["convection_scale"],
+           "h_W_m2K": th.h_W_m2K * s["convection_scale"],
+           "R_ohm": th.R_ohm * s["resistance_scale"],
+           "resistivity_M_ohm_m": th.resistivity_M_ohm_m * s["resistance_scale"],
+           "resistivity_A_ohm_m": th.resistivity_A_ohm_m * s["resistance_scale"],
+           "T_amb_K": th.T_amb_K + s["T_amb_offset_K"]}
+    kinv = {"As_K": kin.As_K + d, "Af_K": kin.Af_K + d, "Ms_K": kin.Ms_K + d, "Mf_K": kin.Mf_K + d}
+    params = dataclasses.replace(base.params, thermal=dataclasses.replace(th, **thv),
+                                 kinetics=dataclasses.replace(kin, **kinv))
+    sources = {**base.sources, **{f"thermal.{k}": _RANDOMIZED for k in thv},
+               **{f"kinetics.{k}": _RANDOMIZED for k in kinv}}
+    return Preset(name=f"{base.name}+randomized", params=params, sources=sources)
 
 
 # ------------------------------------------------------------------ bookkeeping

@@ -56,7 +56,7 @@ class SMAGripVectorEnv(VectorEnv):
         self.render_mode = render_mode
         self.metadata = {**self.metadata, "render_fps": max(1, int(round(1.0 / self.config.decision_s)))}
         self.base_task = tk.compile_task(self.config)
-        self.task = self.base_task
+        self._task: tk.Task | None = self.base_task
         self.single_action_space = spaces.Box(-1.0, 1.0, (1,), dtype=np.float32)
         self.action_space = batch_space(self.single_action_space, num_envs)
         self.single_observation_space = spaces.Box(*obs_bounds(self.config.markov_observation), dtype=np.float32)
@@ -86,8 +86,13 @@ class SMAGripVectorEnv(VectorEnv):
             return self.base_task.model
         return S.with_parameter_sets(self.base_task.model, [p.params for p in presets])
 
-    def _rebuild_model(self) -> None:
-        self.task = self.base_task._replace(model=self._model_for(range(self.num_envs)))
+    @property
+    def task(self) -> tk.Task:
+        """The task with every sub-env's parameter set (built when asked: a reset of one env
+        does not rebuild the others')."""
+        if self._task is None:
+            self._task = self.base_task._replace(model=self._model_for(range(self.num_envs)))
+        return self._task
 
     def _reset_envs(self, idx: np.ndarray, options: dict[str, Any]) -> None:
         options = dict(options)
@@ -101,7 +106,7 @@ class SMAGripVectorEnv(VectorEnv):
                     self.base_task.preset, self.config.randomization, self._rngs[i])
             else:
                 self._presets[i], self._sampled[i] = self.base_task.preset, {}
-        self._rebuild_model()
+        self._task = None
         sub = self._model_for(idx)
         T0 = None if T0_C is None else float(T0_C) + KELVIN_OFFSET
         K.put_envs(self._buf, idx, S.initial_state(sub, (len(idx),), T_K=T0))

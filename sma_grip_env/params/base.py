@@ -185,6 +185,8 @@ def check_fields(obj: Any, table: dict[str, Limit] | None = None, prefix: str | 
         if lim is None:
             continue
         v = getattr(obj, f.name)
+        if type(v) is float and lim.kind == "real" and not lim.n and lim.contains(v):
+            continue  # the common case, as coerce would decide it (a randomized reset checks ~20)
         new = coerce(f"{prefix or ''}{f.name}", v, lim)
         if new is not v:
             object.__setattr__(obj, f.name, new)
