@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 import csv
 import dataclasses
+import math
 import sys
 import time
 from dataclasses import dataclass, field
@@ -51,6 +52,13 @@ class Args:
     """episodes per evaluation (run in parallel, fixed seeds)"""
     checkpoint_every: int = 250_000
     """timesteps between checkpoints"""
+    reselect_episodes: int = 0
+    """> 0: after training, re-evaluate the ``reselect_top`` best periodic evaluations' models and
+    the last one on this many episodes (seeds 20000+seed..., disjoint from the periodic evaluation's
+    10000+seed... and from a report's 0...) and keep the best of them as best_model: a 100 % on a
+    small periodic set is often luck (docs/ppo.md, "Randomized")"""
+    reselect_top: int = 8
+    """how many of the periodic evaluation's best models the re-selection re-evaluates"""
     tensorboard: bool = False
     """also log to tensorboard (needs the tensorboard package)"""
     progress: bool = True
@@ -258,6 +266,48 @@ def evaluate_policy(model, vecnorm, env_kwargs: dict, n_episodes: int, seed: int
             "success_rate": s["success_rate"], "cycles": s["cycles"], "episodes": s["episodes"]}
 
 
+def selection_key(r: dict[str, Any]) -> tuple:
+    """Order of the checkpoint choice: fewest overheated episodes, then most successes, then the
+    shortest mean cycle."""
+    return (r["overheat_episodes"], -r["success_rate"],
+            r["cycle_time_s_mean"] if r["cycles"] > 0 else math.inf)   # (no cycle: a NaN mean)
+
+
+def reselect(candidates, cfg, env_kwargs: dict, args: Args, out: Path) -> dict[str, Any]:
+    """Re-evaluate the ``args.reselect_top`` best candidates (by their periodic evaluation) and
+    the last one on ``args.reselect_episodes`` fresh episodes; the winner becomes best_model.
+    Writes reselection.csv; removes the candidates' folder."""
+    import pickle
+    import shutil
+
+    cls = algo_class(cfg.algo)
+    latest = {c[2]: c for c in candidates}            # one per folder (the last evaluation of a timestep)
+    chosen = sorted(latest.values(), key=lambda c: c[0])[: args.reselect_top]
+    if candidates[-1][2] not in {c[2] for c in chosen}:
+        chosen.append(candidates[-1])
+    rows = []
+    for _, periodic, cand in chosen:
+        model = cls.load(cand / "model.zip", device="cpu")
+        vn = None
+        if cfg.normalize:
+            with open(cand / "vecnormalize.pkl", "rb") as fh:
+                vn = pickle.load(fh)
+        r = evaluate_policy(model, vn, env_kwargs, args.reselect_episodes, 20_000 + args.seed, args.randomize)
+        rows.append({"timesteps": periodic["timesteps"], **r, "periodic_success_rate": periodic["success_rate"],
+                     "periodic_cycle_time_s_mean": periodic["cycle_time_s_mean"], "path": cand})
+    win = min((r for r in rows if r["cycles"] > 0), key=selection_key, default=None)
+    if win is not None:
+        shutil.copyfile(win["path"] / "model.zip", out / "best_model.zip")
+        if cfg.normalize:
+            shutil.copyfile(win["path"] / "vecnormalize.pkl", out / "best_vecnormalize.pkl")
+    with open(out / "reselection.csv", "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=[k for k in rows[0] if k != "path"])
+        w.writeheader()
+        w.writerows({k: v for k, v in r.items() if k != "path"} for r in rows)
+    shutil.rmtree(out / "candidates", ignore_errors=True)
+    return None if win is None else {k: v for k, v in win.items() if k != "path"}
+
+
 def behaviour_clone(model, vecnorm, controller: str, env_kwargs: dict, n_episodes: int, epochs: int, seed: int,
                     randomize: bool, margin_s: float = 0.0) -> dict[str, float]:
     """Fit the actor's mean to a controller's actions on its own trajectories (MSE in action
@@ -362,6 +412,7 @@ def train(args: Args, report: Callable[[dict[str, Any]], None] | None = None) ->
             super().__init__()
             self.next_eval = args.eval_every
             self.best: tuple[int, float] | None = None
+            self.candidates: list[tuple[tuple, dict, Path]] = []
 
         def _on_step(self) -> bool:
             if self.num_timesteps >= self.next_eval:
@@ -375,12 +426,19 @@ def train(args: Args, report: Callable[[dict[str, Any]], None] | None = None) ->
                                 args.randomize)
             r = {"timesteps": self.num_timesteps, "wall_s": round(time.time() - t_start, 1), **r}
             history.append(r)
-            key = (r["overheat_episodes"], -r["success_rate"], r["cycle_time_s_mean"])
+            key = selection_key(r)
             if r["cycles"] > 0 and (self.best is None or key < self.best[0]):
                 self.best = (key, r)
                 self.model.save(out / "best_model.zip")
                 if cfg.normalize:
                     env.save(str(out / "best_vecnormalize.pkl"))
+            if args.reselect_episodes > 0:   # a candidate of the final re-selection
+                cand = out / "candidates" / f"t{self.num_timesteps}"
+                cand.mkdir(parents=True, exist_ok=True)
+                self.model.save(cand / "model.zip")
+                if cfg.normalize:
+                    env.save(str(cand / "vecnormalize.pkl"))
+                self.candidates.append((key, r, cand))
             with open(out / "evaluations.csv", "w", newline="") as fh:
                 w = csv.DictWriter(fh, fieldnames=list(history[0]))
                 w.writeheader()
@@ -419,6 +477,11 @@ def train(args: Args, report: Callable[[dict[str, Any]], None] | None = None) ->
     (out / "config.yaml").write_text(yaml.safe_dump(resolved, sort_keys=False))
     plot_learning_curve(history, out / "learning_curve.png")
     best = evaluator.best[1] if evaluator.best else None
+    if args.reselect_episodes > 0 and evaluator.candidates:
+        best = reselect(evaluator.candidates, cfg, env_kwargs, args, out) or best   # (none completed a cycle)
+        resolved["reselection"] = {"episodes": args.reselect_episodes, "seed": 20_000 + args.seed,
+                                   "candidates": args.reselect_top, "best": best}
+        (out / "config.yaml").write_text(yaml.safe_dump(resolved, sort_keys=False))
     return {"run_dir": str(out), "best": best, "last": history[-1] if history else None, "history": history,
             "wall_time_s": round(train_s, 1), "total_timesteps": total}
 

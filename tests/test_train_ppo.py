@@ -92,6 +92,50 @@ def test_smoke_training_writes_the_run_folder(tmp_path):
     assert len(r.episodes) == 1
 
 
+def test_reselection_keeps_the_best_candidate_on_fresh_episodes(tmp_path, monkeypatch):
+    """--reselect-episodes: the top periodic candidates and the last model are re-evaluated on
+    episodes of their own (seeds 20000+), the winner by the same key becomes best_model, and the
+    candidates' folder is removed. The evaluations are scripted: periodically every model looks
+    perfect (the later, the faster: 768 is the periodic choice); on the fresh episodes only the
+    512-step model succeeds always."""
+    calls = []
+
+    def scripted(model, vecnorm, env_kwargs, n_episodes, seed, randomize):
+        t = int(model.num_timesteps)
+        calls.append((seed, t, n_episodes))
+        fresh = seed >= 20_000
+        ok = 1.0 if not fresh or t == 512 else 0.75
+        return {"cycle_time_s_mean": 30.0 - t / 1000, "overheat_episodes": 0, "success_rate": ok,
+                "cycles": 3 * n_episodes, "episodes": n_episodes}
+
+    monkeypatch.setattr(tp, "evaluate_policy", scripted)
+    cfg = {"SMAGrip-v0": {
+        "n_envs": 2, "n_timesteps": 768, "n_steps": 64, "batch_size": 64, "n_epochs": 1, "gamma": 0.99,
+        "policy_kwargs": {"net_arch": [8], "activation_fn": "tanh", "log_std_init": -1.0},
+        "env_kwargs": {"n_cycles": 1, "max_episode_s": 4.0}}}
+    path = tmp_path / "ppo.yaml"
+    path.write_text(yaml.safe_dump(cfg))
+    res = tp.train(tp.parse_args(["--config", str(path), "--runs-dir", str(tmp_path), "--run-name", "r",
+                                  "--randomize", "--eval-every", "256", "--eval-episodes", "2",
+                                  "--reselect-episodes", "5", "--reselect-top", "2", "--no-progress"]))
+    periodic = [t for seed, t, _ in calls if seed < 20_000]
+    fresh = [(seed, t, n) for seed, t, n in calls if seed >= 20_000]
+    assert periodic[:3] == [256, 512, 768]
+    # the 2 fastest periodic candidates (the latest) and the last one, each once, on 5 fresh episodes
+    assert sorted(t for _, t, _ in fresh) == [512, 768] and {(s, n) for s, _, n in fresh} == {(20_000, 5)}
+    run = tmp_path / "r"
+    assert not (run / "candidates").exists()
+    rows = list(csv.DictReader((run / "reselection.csv").open()))
+    assert sorted(int(r["timesteps"]) for r in rows) == [512, 768]
+    win = 512
+    assert res["best"]["timesteps"] == win and res["best"]["success_rate"] == 1.0
+    from stable_baselines3 import PPO
+
+    assert PPO.load(run / "best_model.zip", device="cpu").num_timesteps == win
+    resolved = yaml.safe_load((run / "config.yaml").read_text())
+    assert resolved["reselection"]["best"]["timesteps"] == win and resolved["reselection"]["seed"] == 20_000
+
+
 def test_sac_from_the_same_script(tmp_path):
     """algo: SAC in the config trains SAC with its own keys (algo_kwargs) and the same run folder,
     evaluation and env options; a PPO-only warm start is refused for it."""
@@ -173,7 +217,7 @@ def _strings(node):
         yield node
 
 
-@pytest.mark.parametrize("run", ["ppo-default", "ppo-default-rand", "ppo-bc"])
+@pytest.mark.parametrize("run", ["ppo-default", "ppo-scratch", "ppo-default-rand", "ppo-bc"])
 def test_shipped_configs_say_what_the_policy_was_trained_with(run):
     """runs/*/config.yaml: no absolute path of any machine, and the full reward of training
     (the env's default since issue 18 is no shaping): loading it reproduces the training env."""
