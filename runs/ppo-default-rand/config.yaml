@@ -1,14 +1,16 @@
 args:
   env_id: SMAGrip-v0
-  config: configs/ppo-scratch.yaml
+  config: configs/ppo-scratch-rand.yaml
   seed: 0
   total_timesteps: 0
   randomize: true
   run_name: ppo-default-rand
   runs_dir: runs
-  eval_every: 50000
-  eval_episodes: 16
+  eval_every: 25000
+  eval_episodes: 64
   checkpoint_every: 250000
+  reselect_episodes: 256
+  reselect_top: 8
   tensorboard: false
   progress: false
   torch_threads: 1
@@ -22,19 +24,19 @@ env_id: SMAGrip-v0
 env_kwargs:
   preset: default
   action_repeat: 5
-  release_interlock: true
   markov_observation: true
+  release_interlock: true
   reward:
     shaping: 1.0
     shaping_thermal: 1.0
     shaping_gamma: 0.998
   randomization: true
 hyperparameters:
-  n_envs: 16
+  n_envs: 32
   n_timesteps: 1500000.0
   policy: MlpPolicy
   n_steps: 128
-  batch_size: 512
+  batch_size: 1024
   n_epochs: 10
   gamma: 0.998
   gae_lambda: 0.95
@@ -54,15 +56,25 @@ hyperparameters:
     squash_output: true
   env_kwargs:
     action_repeat: 5
-    release_interlock: true
     markov_observation: true
+    release_interlock: true
   warm_start: {}
   algo: PPO
   algo_kwargs:
     use_sde: true
     sde_sample_freq: 4
 total_timesteps: 1500000
-note: trained as run 'MR0' of docs/ppo.md's experiment log (--randomize) from a copy
-  of configs/ppo-scratch.yaml with the same settings (args.config and runs_dir rewritten
-  to the repository's names); stopped at 1.3M of its 1.5M decisions, the best checkpoint
-  is at 550k
+wall_time_s: 1478.7
+reselection:
+  episodes: 256
+  seed: 20000
+  candidates: 8
+  best:
+    timesteps: 1425024
+    cycle_time_s_mean: 23.392864583332926
+    overheat_episodes: 0
+    success_rate: 1.0
+    cycles: 768
+    episodes: 256
+    periodic_success_rate: 1.0
+    periodic_cycle_time_s_mean: 24.55531249999957
