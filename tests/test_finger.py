@@ -436,10 +436,14 @@ def test_tuple_form_of_the_finger_model_holds_the_same_numbers(preset):
     converted from the array form): both must equal the array model field by field."""
     from sma_grip_env.params.presets import load_preset
 
+    from sma_grip_env.envs import kernel as K
+    from sma_grip_env.envs.task import compile_task, TaskConfig
+
     fm = S.build_model(load_preset(preset).params).finger
-    flat = fg.flatten(fm)
-    assert flat.size == sum(n for _, n in fg.FLAT_FIELDS)
-    for tup in (fg.scalar_model(fm), fg.scalar_model_from_flat(np.concatenate([[7.0], flat]), 1)):
+    flat = fg.FLAT.pack(fm)
+    assert flat.size == 3 * 7 + 9 * 3 + 6   # seven 3-vectors, three 3x3 matrices, six scalars
+    from_env = K._shared_params(K.pack_shared(compile_task(TaskConfig(preset=preset))))[0]
+    for tup in (fg.scalar_model(fm), fg.FLAT.unpack(flat)[0], from_env):
         for name in fm._fields:
             np.testing.assert_array_equal(np.asarray(getattr(tup, name)), np.asarray(getattr(fm, name)), err_msg=name)
     # and the equations give the same numbers on either form

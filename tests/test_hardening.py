@@ -59,7 +59,7 @@ def test_thermal_split_never_triggers_on_nominal_steps():
     p = DEFAULT.params
     k = thermal.thermal_k(p.coil, p.thermal)
     G = thermal.conductance_W_K(np.linspace(p.thermal.T_amb_K, 500.0, 50), p.coil, p.thermal)
-    assert np.max(0.5 * 5e-3 * G) < 1e-2 * k.mc[0]   # far from h G = 2 m c
+    assert np.max(0.5 * 5e-3 * G) < 1e-2 * k.heat_capacity_J_K[0]   # far from h G = 2 m c
 
 
 def test_current_beyond_the_limit_is_refused():
