@@ -120,13 +120,14 @@ def _undamped_contact_model():
     return fg.build_finger_model(fp)
 
 
+@pytest.mark.slow
 def test_energy_conserved_through_contact():
     """The running finger_rhs, undamped (alpha = beta = 0, so no contact damping either) and
     without tendon force, thrown into the stops: kinetic + elastic + contact energy is
     conserved (the stop is a potential, so it cannot add energy), and the joints bounce off
     their contact angles instead of passing through."""
     fm = _undamped_contact_model()
-    fo = S.build_model(THESIS.params, "full").force._replace(delta0=0.0)  # thesis law, xi = 0: F = 0
+    fo = S.build_model(THESIS.params, "full").force._replace(delta0_m=0.0)  # thesis law, xi = 0: F = 0
     th0 = fm.theta_c - np.radians(3.0)
     y0 = np.concatenate([fg.q_from_theta(th0), [4.0, 8.0, 12.0]])  # rad/s, toward the stops
 
@@ -143,6 +144,7 @@ def test_energy_conserved_through_contact():
     assert np.max(theta - fm.theta_c) < np.radians(15.0)  # ... and held (no pass-through)
 
 
+@pytest.mark.slow
 def test_static_equilibrium_stops_at_contact():
     """Under a tendon force far above the design's (40 N vs 13 N), the flexures alone would bend
     past the contact angles; with contact each joint stays within the stop's penetration

@@ -262,6 +262,7 @@ def test_running_ode_is_the_tested_lagrangian(preset):
         assert np.max(np.abs(fg.coriolis(q, qd, fm))) > 1e-4  # the velocity terms are in play
 
 
+@pytest.mark.slow
 def test_energy_conserved_undamped_unforced_chain():
     """docs/model.md §2.6: the undamped (alpha = beta = 0), unforced chain with gravity conserves
     kinetic + potential energy. Large deflection (40, 50, 30) deg, fast initial velocities,
@@ -369,7 +370,7 @@ def test_static_equilibrium_constant_force_no_gravity(F):
     F = k delta0 / (1 + k sum r^2/K) = F (1 - 2.5e-9)."""
     model = S.build_model(THESIS.params, S.Scene("nograv", gravity=False))
     k = 1e-6
-    model = model._replace(force=model.force._replace(model=0, k=k, delta0=F / k, delta_max=F / k))
+    model = model._replace(force=model.force._replace(model=S.td.ForceLaw.thesis, k_N_m=k, delta0_m=F / k, delta_max_m=F / k))
     th = S.equilibrium_theta(np.array(1.0), model)
     np.testing.assert_allclose(th, F * R_ARM / K_J, rtol=1e-8)
     F_exact = k * (F / k) / (1 + k * np.sum(R_ARM**2 / K_J))

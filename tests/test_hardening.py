@@ -228,6 +228,7 @@ def test_cli_failures_are_one_line_and_leave_nothing(tmp_path, argv):
     assert list(tmp_path.iterdir()) == []   # nothing written, nothing half-written
 
 
+@pytest.mark.slow
 def test_simulate_writes_nothing_under_a_file_size_limit(tmp_path):
     code = ("import resource, sys; resource.setrlimit(resource.RLIMIT_FSIZE, (20000, 20000)); "
             "from sma_grip_env.cli import main; sys.exit(main(sys.argv[1:]))")

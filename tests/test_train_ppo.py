@@ -92,6 +92,7 @@ def test_smoke_training_writes_the_run_folder(tmp_path):
     assert len(r.episodes) == 1
 
 
+@pytest.mark.slow
 def test_sac_from_the_same_script(tmp_path):
     """algo: SAC in the config trains SAC with its own keys (algo_kwargs) and the same run folder,
     evaluation and env options; a PPO-only warm start is refused for it."""
