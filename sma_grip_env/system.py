@@ -80,12 +80,13 @@ class Model(NamedTuple):
 
     @property
     def delta0_m(self) -> float:
-        return self.force.delta0_m
+        return self.force.delta0
 
 
 def build_model(params: ModelParams, scene: str | Scene = "full") -> Model:
     """Compile params for the hot path. Pure; call once per preset and scene."""
     sc = get_scene(scene)
+    th = params.thermal if sc.latent_heat else dataclasses.replace(params.thermal, latent_heat_J_kg=0.0)
     fp = params.finger if sc.flexure_relaxation else dataclasses.replace(params.finger, relax_stiffness_ratio=0.0)
     fm = fg.build_finger_model(fp, gravity=sc.gravity)
     c = params.coil
@@ -95,19 +96,9 @@ def build_model(params: ModelParams, scene: str | Scene = "full") -> Model:
         if not ok or not np.all(np.abs(theta) < 2 * math.pi):
             raise ParameterError(f"the finger has no static equilibrium with the wire at xi = {xi:g} (tendon force "
                                  "and gravity against the flexures: the preset cannot hold a pose)")
-    th, kin, linear = thermal_blocks(c, params.thermal, params.kinetics, sc)
-    return Model(params=params, scene=sc, finger=fm, thermal=th, kinetics=kin, force=force, linear_thermal=linear,
-                 relax=bool(np.any(fm.K_relax > 0)))
-
-
-def thermal_blocks(coil, thermal_params, kinetics_params, scene: Scene,
-                   n: int = 1) -> tuple[thermal.ThermalK, thermal.KineticsK, bool]:
-    """The kernel's thermal and kinetics blocks of n identical wires and whether the closed-form
-    thermal step is exact, for a scene (without latent heat when the scene has none): the one
-    place the parameters become the kernel's (build_model, randomized resets)."""
-    latent = scene.latent_heat
-    return (thermal.thermal_k(coil, thermal_params, n, latent), thermal.kinetics_k(kinetics_params, n, coil),
-            thermal.is_linear(thermal_params, latent))
+    return Model(params=params, scene=sc, finger=fm, thermal=thermal.thermal_k(c, th),
+                 kinetics=thermal.kinetics_k(params.kinetics, coil=c), force=force,
+                 linear_thermal=thermal.is_linear(th), relax=bool(np.any(fm.K_relax > 0)))
 
 
 def same_mechanics(a: ModelParams, b: ModelParams) -> bool:
@@ -122,8 +113,10 @@ def with_thermal_params(model: Model, params: ModelParams) -> Model:
     old = model.params
     if not same_mechanics(params, old):
         raise ValueError("with_thermal_params: only thermal and kinetics parameters may differ")
-    th, kin, linear = thermal_blocks(params.coil, params.thermal, params.kinetics, model.scene)
-    return model._replace(params=params, thermal=th, kinetics=kin, linear_thermal=linear)
+    th = params.thermal if model.scene.latent_heat else dataclasses.replace(params.thermal, latent_heat_J_kg=0.0)
+    return model._replace(params=params, thermal=thermal.thermal_k(params.coil, th),
+                          kinetics=thermal.kinetics_k(params.kinetics, coil=params.coil),
+                          linear_thermal=thermal.is_linear(th))
 
 
 @njit
@@ -137,9 +130,11 @@ def with_parameter_sets(model: Model, presets_params: list[ModelParams]) -> Mode
     Only thermal and kinetics parameters may differ between envs (the finger and the force
     law are shared); each set was validated when its ModelParams was built.
     """
-    blocks = [thermal_blocks(p.coil, p.thermal, p.kinetics, model.scene) for p in presets_params]
-    return model._replace(thermal=thermal.stack_k([b[0] for b in blocks]),
-                          kinetics=thermal.stack_k([b[1] for b in blocks]))
+    th = [dataclasses.replace(p.thermal, latent_heat_J_kg=0.0) if not model.scene.latent_heat else p.thermal
+          for p in presets_params]
+    return model._replace(
+        thermal=thermal.stack_k([thermal.thermal_k(p.coil, t) for p, t in zip(presets_params, th)]),
+        kinetics=thermal.stack_k([thermal.kinetics_k(p.kinetics, coil=p.coil) for p in presets_params]))
 
 
 # ------------------------------------------------------------------ the step kernel
@@ -158,8 +153,8 @@ def step_env_1(Te, xe, y, i, dt, n_sub, p, th, kin, fm, fo, dynamic, method, cor
     h = dt / n_sub
     J = 0.0
     Cv = 0.0
-    cM = kin.stress_shift_M_K_per_N[p]
-    cA = kin.stress_shift_A_K_per_N[p]
+    cM = kin.dTM_dF[p]
+    cA = kin.dTA_dF[p]
     for k in range(n_sub):
         # stress shift of the transformation temperatures from the tendon force at the
         # sub-step's start (docs/model.md §3.2; frozen over the sub-step, like the splitting)
@@ -201,7 +196,7 @@ def _step_kernel(T, xi, Y, current, dt, n_sub, th, kin, fm, fo, dynamic, method,
     """Advance every env of the batch by one control step (in place); joule[e] gets the
     electrical energy sum_k i^2 R(xi_k) h of the step, convected[e] the heat the enthalpy
     sub-steps lost to the air (see :func:`step_env_1`)."""
-    per_env = th.T_amb_K.shape[0] > 1
+    per_env = th.T_amb.shape[0] > 1
     fs = fg.scalar_model(fm)
     for e in range(T.shape[0]):
         T[e], xi[e], Y[e], joule[e], convected[e] = step_env_1(
@@ -323,11 +318,11 @@ def initial_state(model: Model, batch_shape=(), T_K=None, xi=None) -> State:
 
     Without ``xi``, the wire is taken as heated up to T from cold: xi on the heating curve.
     """
-    T_amb = model.thermal.T_amb_K if model.thermal.T_amb_K.shape[0] > 1 else model.thermal.T_amb_K[0]
+    T_amb = model.thermal.T_amb if model.thermal.T_amb.shape[0] > 1 else model.thermal.T_amb[0]
     T = np.array(np.broadcast_to(T_amb if T_K is None else T_K, batch_shape), dtype=float)
     if xi is None:
         kin = model.kinetics
-        As, Af = (kin.As_K, kin.Af_K) if kin.As_K.shape[0] > 1 else (kin.As_K[0], kin.Af_K[0])
+        As, Af = (kin.As, kin.Af) if kin.As.shape[0] > 1 else (kin.As[0], kin.Af[0])
         xi = kn.cosine_curve(T, As, Af)
     xi = np.array(np.broadcast_to(np.asarray(xi, dtype=float), batch_shape), dtype=float)
     theta = equilibrium_theta(xi, model)
