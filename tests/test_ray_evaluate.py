@@ -23,6 +23,8 @@ from sma_grip_env.controllers import make_controller  # noqa: E402
 from sma_grip_env.controllers.registry import THERMOSTAT_TUNED  # noqa: E402
 from sma_grip_env.controllers.thermostat import ThermostatController  # noqa: E402
 
+pytestmark = pytest.mark.xdist_group("ray")   # one local Ray at a time (scripts/test.sh runs -n 2)
+
 ONE_CYCLE = ["--n-cycles", "1", "--no-progress"]
 
 

@@ -7,6 +7,8 @@ import math
 
 import pytest
 
+pytestmark = pytest.mark.xdist_group("ray")   # one local Ray at a time (scripts/test.sh runs -n 2)
+
 ray = pytest.importorskip("ray")
 pytest.importorskip("ray.rllib")
 

@@ -11,6 +11,8 @@ from pathlib import Path
 import pytest
 import yaml
 
+pytestmark = pytest.mark.xdist_group("ray")   # one local Ray at a time (scripts/test.sh runs -n 2)
+
 ray = pytest.importorskip("ray")
 pytest.importorskip("ray.tune")
 
