@@ -51,3 +51,27 @@ def run_python(code: str, *, drop_display: bool = False, timeout: float = 300.0)
     env["PYTHONPATH"] = os.pathsep.join([str(REPO)] + [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p])
     return subprocess.run([sys.executable, "-c", code], cwd=str(REPO), env=env, capture_output=True,
                           text=True, timeout=timeout)
+
+
+def pytest_configure(config):
+    """Under pytest-xdist, the controller process compiles the shared numba kernels once (into
+    the on-disk cache) before the workers start; otherwise every worker compiles the same
+    kernels at the same time from a cold cache (a fresh clone: +3 min of wall time)."""
+    if hasattr(config, "workerinput") or not getattr(config.option, "numprocesses", None):
+        return
+    import gymnasium as gym
+
+    from sma_grip_env import evaluation as ev
+    from sma_grip_env.controllers.registry import make_controller
+    from sma_grip_env.envs.vector_env import SMAGripVectorEnv
+
+    for kw in ({}, {"action_repeat": 5, "markov_observation": True, "release_interlock": True, "randomization": True}):
+        env = gym.make("sma_grip_env:SMAGrip-v0", **kw)
+        env.reset(seed=0)
+        for _ in range(3):
+            env.step(env.action_space.sample())
+        venv = SMAGripVectorEnv(num_envs=2, **kw)
+        venv.reset(seed=0)
+        venv.step(venv.action_space.sample())
+    ev.run_episodes(make_controller("thermostat"), episodes=1, seed=0,
+                    env_kwargs=ev.env_kwargs_for("default", n_cycles=1, max_episode_s=2.0))
