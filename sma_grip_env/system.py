@@ -31,7 +31,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -86,7 +86,6 @@ class Model(NamedTuple):
 def build_model(params: ModelParams, scene: str | Scene = "full") -> Model:
     """Compile params for the hot path. Pure; call once per preset and scene."""
     sc = get_scene(scene)
-    th = params.thermal if sc.latent_heat else dataclasses.replace(params.thermal, latent_heat_J_kg=0.0)
     fp = params.finger if sc.flexure_relaxation else dataclasses.replace(params.finger, relax_stiffness_ratio=0.0)
     fm = fg.build_finger_model(fp, gravity=sc.gravity)
     c = params.coil
@@ -96,9 +95,17 @@ def build_model(params: ModelParams, scene: str | Scene = "full") -> Model:
         if not ok or not np.all(np.abs(theta) < 2 * math.pi):
             raise ParameterError(f"the finger has no static equilibrium with the wire at xi = {xi:g} (tendon force "
                                  "and gravity against the flexures: the preset cannot hold a pose)")
-    return Model(params=params, scene=sc, finger=fm, thermal=thermal.thermal_k(c, th),
-                 kinetics=thermal.kinetics_k(params.kinetics, coil=c), force=force,
-                 linear_thermal=thermal.is_linear(th), relax=bool(np.any(fm.K_relax > 0)))
+    return Model(params=params, scene=sc, finger=fm, force=force, relax=bool(np.any(fm.K_relax > 0)),
+                 **_thermal_parts(params, sc))
+
+
+def _thermal_parts(params: ModelParams, sc: Scene) -> dict[str, Any]:
+    """The Model fields built from the thermal and kinetics blocks (one place for both
+    :func:`build_model` and :func:`with_thermal_params`)."""
+    th = params.thermal if sc.latent_heat else dataclasses.replace(params.thermal, latent_heat_J_kg=0.0)
+    return {"thermal": thermal.thermal_k(params.coil, th),
+            "kinetics": thermal.kinetics_k(params.kinetics, coil=params.coil),
+            "linear_thermal": thermal.is_linear(th)}
 
 
 def same_mechanics(a: ModelParams, b: ModelParams) -> bool:
@@ -113,10 +120,7 @@ def with_thermal_params(model: Model, params: ModelParams) -> Model:
     old = model.params
     if not same_mechanics(params, old):
         raise ValueError("with_thermal_params: only thermal and kinetics parameters may differ")
-    th = params.thermal if model.scene.latent_heat else dataclasses.replace(params.thermal, latent_heat_J_kg=0.0)
-    return model._replace(params=params, thermal=thermal.thermal_k(params.coil, th),
-                          kinetics=thermal.kinetics_k(params.kinetics, coil=params.coil),
-                          linear_thermal=thermal.is_linear(th))
+    return model._replace(params=params, **_thermal_parts(params, model.scene))
 
 
 @njit

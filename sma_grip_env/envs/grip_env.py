@@ -159,7 +159,7 @@ class SMAGripEnv(gym.Env):
         self._renderer = None
         self._buf: K.Buffers | None = None
         self._packed: tuple[tk.Task, np.ndarray, np.ndarray] | None = None  # task, pack_shared, pack_env
-        self._shared_nominal: tuple[tk.Task, np.ndarray] | None = None       # base task, its pack_shared
+        self._shared_nominal = K.pack_shared(self._base_task)   # reused by randomized resets
 
     # ------------------------------------------------------------------ API
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
@@ -179,11 +179,8 @@ class SMAGripEnv(gym.Env):
         if self._buf is None:
             self._buf = K.new_buffers(1, self.config.markov_observation)
         if self._packed is None or self._packed[0] is not self.task:
-            nominal = self._shared_nominal
-            if nominal is None or nominal[0] is not self._base_task:
-                nominal = self._shared_nominal = (self._base_task, K.pack_shared(self._base_task))
             # a randomized task shares the nominal finger, force law and thresholds (compile_task)
-            shared = nominal[1] if self.task.model.finger is self._base_task.model.finger and \
+            shared = self._shared_nominal if self.task.model.finger is self._base_task.model.finger and \
                 self.task.model.linear_thermal == self._base_task.model.linear_thermal else K.pack_shared(self.task)
             self._packed = (self.task, shared, K.pack_env(model.thermal, model.kinetics))
         buf = self._buf
