@@ -412,9 +412,9 @@ def finger_force_displacement(preset: str | Preset = "default", pull_mm: float =
     pre = load_preset(preset)
     model = S.build_model(pre.params, "full")
     # the stage pulls through the preset's tendon (series compliance, docs/model.md §2.4)
-    c_t = model.force.c_t
-    fo = S.ForceK(model=0, delta0=_STAGE_SPAN_M, k=stage_N_m, delta_max=_STAGE_SPAN_M, grid0=0.0, dgrid=1.0,
-                  table=np.zeros(2), c_t=c_t)
+    c_t = model.force.tendon_compliance_m_N
+    fo = S.ForceK(model=S.td.ForceLaw.thesis, delta0_m=_STAGE_SPAN_M, k_N_m=stage_N_m, delta_max_m=_STAGE_SPAN_M,
+                  table_start_m=0.0, table_step_m=1.0, table_N=np.zeros(2), tendon_compliance_m_N=c_t)
     seg = [(pull_s, 0.0, pull_mm), (hold_s, pull_mm, pull_mm), (return_s, pull_mm, 0.0), (rest_s, 0.0, 0.0)]
     t, u, ph = [0.0], [0.0], [0]
     for i, (dur, a, b) in enumerate(seg):

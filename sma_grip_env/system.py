@@ -31,7 +31,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Any, NamedTuple
+from typing import NamedTuple
 
 import numpy as np
 
@@ -80,7 +80,7 @@ class Model(NamedTuple):
 
     @property
     def delta0_m(self) -> float:
-        return self.force.delta0
+        return self.force.delta0_m
 
 
 def build_model(params: ModelParams, scene: str | Scene = "full") -> Model:
@@ -95,17 +95,19 @@ def build_model(params: ModelParams, scene: str | Scene = "full") -> Model:
         if not ok or not np.all(np.abs(theta) < 2 * math.pi):
             raise ParameterError(f"the finger has no static equilibrium with the wire at xi = {xi:g} (tendon force "
                                  "and gravity against the flexures: the preset cannot hold a pose)")
-    return Model(params=params, scene=sc, finger=fm, force=force, relax=bool(np.any(fm.K_relax > 0)),
-                 **_thermal_parts(params, sc))
+    th, kin, linear = thermal_blocks(c, params.thermal, params.kinetics, sc)
+    return Model(params=params, scene=sc, finger=fm, thermal=th, kinetics=kin, force=force, linear_thermal=linear,
+                 relax=bool(np.any(fm.K_relax > 0)))
 
 
-def _thermal_parts(params: ModelParams, sc: Scene) -> dict[str, Any]:
-    """The Model fields built from the thermal and kinetics blocks (one place for both
-    :func:`build_model` and :func:`with_thermal_params`)."""
-    th = params.thermal if sc.latent_heat else dataclasses.replace(params.thermal, latent_heat_J_kg=0.0)
-    return {"thermal": thermal.thermal_k(params.coil, th),
-            "kinetics": thermal.kinetics_k(params.kinetics, coil=params.coil),
-            "linear_thermal": thermal.is_linear(th)}
+def thermal_blocks(coil, thermal_params, kinetics_params, scene: Scene,
+                   n: int = 1) -> tuple[thermal.ThermalK, thermal.KineticsK, bool]:
+    """The kernel's thermal and kinetics blocks of n identical wires and whether the closed-form
+    thermal step is exact, for a scene (without latent heat when the scene has none): the one
+    place the parameters become the kernel's (build_model, randomized resets)."""
+    latent = scene.latent_heat
+    return (thermal.thermal_k(coil, thermal_params, n, latent), thermal.kinetics_k(kinetics_params, n, coil),
+            thermal.is_linear(thermal_params, latent))
 
 
 def same_mechanics(a: ModelParams, b: ModelParams) -> bool:
@@ -120,7 +122,8 @@ def with_thermal_params(model: Model, params: ModelParams) -> Model:
     old = model.params
     if not same_mechanics(params, old):
         raise ValueError("with_thermal_params: only thermal and kinetics parameters may differ")
-    return model._replace(params=params, **_thermal_parts(params, model.scene))
+    th, kin, linear = thermal_blocks(params.coil, params.thermal, params.kinetics, model.scene)
+    return model._replace(params=params, thermal=th, kinetics=kin, linear_thermal=linear)
 
 
 @njit
@@ -134,11 +137,9 @@ def with_parameter_sets(model: Model, presets_params: list[ModelParams]) -> Mode
     Only thermal and kinetics parameters may differ between envs (the finger and the force
     law are shared); each set was validated when its ModelParams was built.
     """
-    th = [dataclasses.replace(p.thermal, latent_heat_J_kg=0.0) if not model.scene.latent_heat else p.thermal
-          for p in presets_params]
-    return model._replace(
-        thermal=thermal.stack_k([thermal.thermal_k(p.coil, t) for p, t in zip(presets_params, th)]),
-        kinetics=thermal.stack_k([thermal.kinetics_k(p.kinetics, coil=p.coil) for p in presets_params]))
+    blocks = [thermal_blocks(p.coil, p.thermal, p.kinetics, model.scene) for p in presets_params]
+    return model._replace(thermal=thermal.stack_k([b[0] for b in blocks]),
+                          kinetics=thermal.stack_k([b[1] for b in blocks]))
 
 
 # ------------------------------------------------------------------ the step kernel
@@ -157,8 +158,8 @@ def step_env_1(Te, xe, y, i, dt, n_sub, p, th, kin, fm, fo, dynamic, method, cor
     h = dt / n_sub
     J = 0.0
     Cv = 0.0
-    cM = kin.dTM_dF[p]
-    cA = kin.dTA_dF[p]
+    cM = kin.stress_shift_M_K_per_N[p]
+    cA = kin.stress_shift_A_K_per_N[p]
     for k in range(n_sub):
         # stress shift of the transformation temperatures from the tendon force at the
         # sub-step's start (docs/model.md §3.2; frozen over the sub-step, like the splitting)
@@ -200,7 +201,7 @@ def _step_kernel(T, xi, Y, current, dt, n_sub, th, kin, fm, fo, dynamic, method,
     """Advance every env of the batch by one control step (in place); joule[e] gets the
     electrical energy sum_k i^2 R(xi_k) h of the step, convected[e] the heat the enthalpy
     sub-steps lost to the air (see :func:`step_env_1`)."""
-    per_env = th.T_amb.shape[0] > 1
+    per_env = th.T_amb_K.shape[0] > 1
     fs = fg.scalar_model(fm)
     for e in range(T.shape[0]):
         T[e], xi[e], Y[e], joule[e], convected[e] = step_env_1(
@@ -322,11 +323,11 @@ def initial_state(model: Model, batch_shape=(), T_K=None, xi=None) -> State:
 
     Without ``xi``, the wire is taken as heated up to T from cold: xi on the heating curve.
     """
-    T_amb = model.thermal.T_amb if model.thermal.T_amb.shape[0] > 1 else model.thermal.T_amb[0]
+    T_amb = model.thermal.T_amb_K if model.thermal.T_amb_K.shape[0] > 1 else model.thermal.T_amb_K[0]
     T = np.array(np.broadcast_to(T_amb if T_K is None else T_K, batch_shape), dtype=float)
     if xi is None:
         kin = model.kinetics
-        As, Af = (kin.As, kin.Af) if kin.As.shape[0] > 1 else (kin.As[0], kin.Af[0])
+        As, Af = (kin.As_K, kin.Af_K) if kin.As_K.shape[0] > 1 else (kin.As_K[0], kin.Af_K[0])
         xi = kn.cosine_curve(T, As, Af)
     xi = np.array(np.broadcast_to(np.asarray(xi, dtype=float), batch_shape), dtype=float)
     theta = equilibrium_theta(xi, model)

@@ -120,6 +120,7 @@ def test_pwm_duty_average():
 # --------------------------------------------------------------------------- the cycle
 
 @pytest.mark.parametrize("name", BASELINES)
+@pytest.mark.slow
 def test_every_controller_completes_a_cycle_on_default(default_runs, name):
     ep = default_runs[name].episodes[0]
     assert len(ep.cycles) >= 1
@@ -127,6 +128,7 @@ def test_every_controller_completes_a_cycle_on_default(default_runs, name):
     assert c["cycle_time_s"] > c["close_latency_s"] > 0 and c["open_latency_s"] > 0
 
 
+@pytest.mark.slow
 def test_optimal_is_never_slower_and_never_overheats(default_runs):
     opt = default_runs["optimal"].episodes[0]
     T_max_C = default_runs["optimal"].task.T_max_K - 273.15
@@ -147,6 +149,7 @@ def test_optimal_is_never_slower_and_never_overheats(default_runs):
     assert compared >= 3
 
 
+@pytest.mark.slow
 def test_optimal_replays_its_plan_exactly(default_runs):
     run = default_runs["optimal"]
     plans = run.extra["plans"]
@@ -158,6 +161,7 @@ def test_optimal_replays_its_plan_exactly(default_runs):
     assert run.extra["cycle_time_bound_s_mean"] == pytest.approx(np.mean([p.cycle_time_s for p in plans]))
 
 
+@pytest.mark.slow
 def test_optimal_is_never_slower_on_randomized_episodes():
     kw = ev.env_kwargs_for("default", randomize=True, n_cycles=1)
     runs = {n: ev.run_episodes(make_controller(n), episodes=2, seed=11, env_kwargs=kw)
@@ -186,6 +190,7 @@ def test_thermostat_never_exceeds_T_max(preset, randomize, name):
     assert run.episodes[0].cycles, "the thermostat should complete cycles"
 
 
+@pytest.mark.slow
 def test_single_env_and_vector_env_agree():
     """A controller gives the same cycles on SMAGripEnv (gym.make) as in the vector env."""
     kw = ev.env_kwargs_for("default", randomize=True, n_cycles=1)
@@ -206,6 +211,7 @@ def test_single_env_and_vector_env_agree():
                 [round(x["cycle_time_s"], 9) for x in run.episodes[j].cycles], (name, j)
 
 
+@pytest.mark.slow
 def test_optimal_with_a_bare_task_reconstructs_the_state():
     """Given only the Task (no simulator access) the plan starts from the observed state."""
     env = SMAGripEnv(n_cycles=1)
@@ -219,6 +225,7 @@ def test_optimal_with_a_bare_task_reconstructs_the_state():
     assert c.plans and c.plans[0].feasible
 
 
+@pytest.mark.slow
 def test_optimal_pulse_margin_for_demonstrations():
     """OptimalController(t_on_margin_s=...): the same optimum with a longer full-current pulse
     (a behaviour-cloning demonstration off the knife edge); it still closes, costs cycle time,

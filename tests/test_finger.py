@@ -262,6 +262,7 @@ def test_running_ode_is_the_tested_lagrangian(preset):
         assert np.max(np.abs(fg.coriolis(q, qd, fm))) > 1e-4  # the velocity terms are in play
 
 
+@pytest.mark.slow
 def test_energy_conserved_undamped_unforced_chain():
     """docs/model.md §2.6: the undamped (alpha = beta = 0), unforced chain with gravity conserves
     kinetic + potential energy. Large deflection (40, 50, 30) deg, fast initial velocities,
@@ -369,7 +370,7 @@ def test_static_equilibrium_constant_force_no_gravity(F):
     F = k delta0 / (1 + k sum r^2/K) = F (1 - 2.5e-9)."""
     model = S.build_model(THESIS.params, S.Scene("nograv", gravity=False))
     k = 1e-6
-    model = model._replace(force=model.force._replace(model=0, k=k, delta0=F / k, delta_max=F / k))
+    model = model._replace(force=model.force._replace(model=S.td.ForceLaw.thesis, k_N_m=k, delta0_m=F / k, delta_max_m=F / k))
     th = S.equilibrium_theta(np.array(1.0), model)
     np.testing.assert_allclose(th, F * R_ARM / K_J, rtol=1e-8)
     F_exact = k * (F / k) / (1 + k * np.sum(R_ARM**2 / K_J))
@@ -436,10 +437,14 @@ def test_tuple_form_of_the_finger_model_holds_the_same_numbers(preset):
     converted from the array form): both must equal the array model field by field."""
     from sma_grip_env.params.presets import load_preset
 
+    from sma_grip_env.envs import kernel as K
+    from sma_grip_env.envs.task import compile_task, TaskConfig
+
     fm = S.build_model(load_preset(preset).params).finger
-    flat = fg.flatten(fm)
-    assert flat.size == sum(n for _, n in fg.FLAT_FIELDS)
-    for tup in (fg.scalar_model(fm), fg.scalar_model_from_flat(np.concatenate([[7.0], flat]), 1)):
+    flat = fg.FLAT.pack(fm)
+    assert flat.size == 3 * 7 + 9 * 3 + 6   # seven 3-vectors, three 3x3 matrices, six scalars
+    from_env = K._shared_params(K.pack_shared(compile_task(TaskConfig(preset=preset))))[0]
+    for tup in (fg.scalar_model(fm), fg.FLAT.unpack(flat)[0], from_env):
         for name in fm._fields:
             np.testing.assert_array_equal(np.asarray(getattr(tup, name)), np.asarray(getattr(fm, name)), err_msg=name)
     # and the equations give the same numbers on either form

@@ -54,3 +54,15 @@ def test_env_works_without_the_extras():
     out = subprocess.run([sys.executable, "-c", _SCRIPT], capture_output=True, text=True, cwd=ROOT, timeout=300)
     assert out.returncode == 0, out.stderr[-2000:]
     assert out.stdout.strip() == "ok"
+
+
+def test_ci_runs_the_slow_tests_too():
+    """``pytest -m "not slow"`` is the inner loop (issue 15 item 6); CI (``.ci/run`` ->
+    ``scripts/test.sh``) runs the whole suite, the tests marked slow included, and the
+    marker is registered (an unregistered one would only warn)."""
+    ci = (ROOT / ".ci" / "run").read_text()
+    assert "scripts/test.sh" in ci and "-m" not in ci.split("scripts/test.sh", 1)[1].split("\n", 1)[0]
+    test_sh = (ROOT / "scripts" / "test.sh").read_text()
+    assert 'pytest "$@"' in test_sh and "not slow" not in test_sh
+    markers = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["pytest"]["ini_options"]["markers"]
+    assert any(m.startswith("slow:") for m in markers)

@@ -156,6 +156,17 @@ class Controller:
     def settings(self) -> dict[str, Any]:
         return {}
 
+    def n_plans(self) -> int:
+        """How many cycle plans this controller has made since :meth:`reset` (a controller
+        that plans ahead, such as ``optimal``, overrides this and :meth:`plans_since`)."""
+        return 0
+
+    def plans_since(self, k: int) -> list[tuple[int, Any]]:
+        """(sub-env index, plan) of every cycle plan after the first ``k`` since :meth:`reset`,
+        in the order made; a plan has ``cycle_time_s``, its bound (``sma_grip_env.evaluation``
+        keeps the evaluated episodes' plans and reports their bounds). None by default."""
+        return []
+
     def describe(self) -> str:
         s = ", ".join(f"{k}={_fmt(v)}" for k, v in self.settings().items())
         return f"{type(self).__name__}({s})"

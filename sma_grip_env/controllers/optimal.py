@@ -103,7 +103,8 @@ def _thermal_next_1(th, kin, T, xi, i, h, n_sub, linear, F):
     the tendon force F held over the step (docs/model.md §3.2; the kernel updates F each
     sub-step, so with a shift this is the regulation's estimate, and every candidate is then
     simulated exactly)."""
-    return thermal.substeps_1(th, kin, 0, T, xi, i, h, n_sub, kin.dTA_dF[0] * F, kin.dTM_dF[0] * F, linear)[0]
+    return thermal.substeps_1(th, kin, 0, T, xi, i, h, n_sub, kin.stress_shift_A_K_per_N[0] * F,
+                              kin.stress_shift_M_K_per_N[0] * F, linear)[0]
 
 
 @njit
@@ -316,7 +317,7 @@ def plan_cycle(task: tk.Task, state0: S.State, *, horizon_s: float = HORIZON_S, 
     cfg = task.config
     dt = float(cfg.dt_s)
     kin = task.preset.params.kinetics
-    lo_T, hi_T = float(np.min(task.model.thermal.T_amb)) + 1.0, task.T_max_K - 1.0
+    lo_T, hi_T = float(np.min(task.model.thermal.T_amb_K)) + 1.0, task.T_max_K - 1.0
     # the fastest closing: full current, regulated 1 K under T_max (sets the t_on range, and
     # shows whether closing is possible at all)
     probe = rollout(task, state0, [0.0], [hi_T], T_close_K=[hi_T], horizon_s=horizon_s)
@@ -485,6 +486,12 @@ class OptimalController(Controller):
                 self._CACHE.clear()
             self._CACHE[key] = plan
         return plan
+
+    def n_plans(self) -> int:
+        return len(self.plan_log)
+
+    def plans_since(self, k: int) -> list[tuple[int, Plan]]:
+        return self.plan_log[k:]
 
     def _current(self, obs, phase, start):
         out = np.zeros(self.n_envs)

@@ -74,7 +74,11 @@ class RewardWeights:
 class Randomization:
     """Per-reset ranges (low, high) of the uncertain parameters; ``enabled`` False = off.
 
-    Multipliers act on the preset's value; offsets are added (kelvin).
+    Multipliers act on the preset's value; offsets are added (kelvin). One knob, one
+    meaning: ``convection_scale`` multiplies ``thermal.convection_scale`` (the multiplier on
+    the convection coefficient, whichever the law), ``resistance_scale`` the three
+    resistances (R_ohm and both resistivities), ``T_amb_offset_K`` shifts T_amb_K and
+    ``transformation_offset_K`` all four transformation temperatures.
     """
 
     enabled: bool = False
@@ -244,11 +248,14 @@ def _preset_label(pre: Preset) -> str:
     return f"preset {pre.name!r}" + (f" (overrides: {', '.join(mine)})" if mine else "")
 
 
+def draw(rnd: Randomization, rng: np.random.Generator) -> dict[str, float]:
+    """One draw of the randomized values (:data:`RANDOMIZED`, in that order, uniform in their ranges)."""
+    return {name: float(rng.uniform(*getattr(rnd, name))) for name in RANDOMIZED}
+
+
 def sample_preset(base: Preset, rnd: Randomization, rng: np.random.Generator) -> tuple[Preset, dict[str, float]]:
     """Draw one randomized preset (validated like any preset) and the sampled values."""
-    u = lambda lo_hi: float(rng.uniform(*lo_hi))  # noqa: E731
-    s = {"convection_scale": u(rnd.convection_scale), "resistance_scale": u(rnd.resistance_scale),
-         "T_amb_offset_K": u(rnd.T_amb_offset_K), "transformation_offset_K": u(rnd.transformation_offset_K)}
+    s = draw(rnd, rng)
     return randomized_preset(base, s), s
 
 
@@ -266,20 +273,26 @@ def check_randomization(base: Preset, rnd: Randomization) -> None:
 _RANDOMIZED = Source("domain randomization", "assumed", "drawn at reset from TaskConfig.randomization")
 
 
+def randomized_values(th, kin, s: dict[str, float]) -> tuple[dict[str, float], dict[str, float]]:
+    """The thermal and kinetics parameter values of the draw ``s`` on the blocks ``th``,
+    ``kin`` (the one definition of what each knob changes, :class:`Randomization`)."""
+    d = s["transformation_offset_K"]
+    thv = {"convection_scale": th.convection_scale * s["convection_scale"],  # on either convection law
+           "R_ohm": th.R_ohm * s["resistance_scale"],
+           "resistivity_M_ohm_m": th.resistivity_M_ohm_m * s["resistance_scale"],
+           "resistivity_A_ohm_m": th.resistivity_A_ohm_m * s["resistance_scale"],
+           "T_amb_K": th.T_amb_K + s["T_amb_offset_K"]}
+    kinv = {"As_K": kin.As_K + d, "Af_K": kin.Af_K + d, "Ms_K": kin.Ms_K + d, "Mf_K": kin.Mf_K + d}
+    return thv, kinv
+
+
 def randomized_preset(base: Preset, s: dict[str, float]) -> Preset:
     """The preset with the randomized values ``s`` (see :class:`Randomization`) applied.
 
     Built with ``dataclasses.replace`` (the blocks' own checks run on every draw, as for any
     preset) rather than :func:`override`, whose key checks a draw of known keys does not need."""
     th, kin = base.params.thermal, base.params.kinetics
-    d = s["transformation_offset_K"]
-    thv = {"convection_scale": th.convection_scale * s["convection_scale"],
-           "h_W_m2K": th.h_W_m2K * s["convection_scale"],
-           "R_ohm": th.R_ohm * s["resistance_scale"],
-           "resistivity_M_ohm_m": th.resistivity_M_ohm_m * s["resistance_scale"],
-           "resistivity_A_ohm_m": th.resistivity_A_ohm_m * s["resistance_scale"],
-           "T_amb_K": th.T_amb_K + s["T_amb_offset_K"]}
-    kinv = {"As_K": kin.As_K + d, "Af_K": kin.Af_K + d, "Ms_K": kin.Ms_K + d, "Mf_K": kin.Mf_K + d}
+    thv, kinv = randomized_values(th, kin, s)
     params = dataclasses.replace(base.params, thermal=dataclasses.replace(th, **thv),
                                  kinetics=dataclasses.replace(kin, **kinv))
     sources = {**base.sources, **{f"thermal.{k}": _RANDOMIZED for k in thv},

@@ -23,33 +23,41 @@ Everything broadcasts over leading batch axes: theta, q, qd have shape (..., 3).
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from typing import Annotated, NamedTuple
 
 import numpy as np
 
 from ._jit import njit, njit_inline
+from .layout import Flat
 
 # theta = A q, q = Linv theta
 A_THETA_FROM_Q = np.array([[1.0, 0.0, 0.0], [-1.0, 1.0, 0.0], [0.0, -1.0, 1.0]])
 Q_FROM_THETA = np.array([[1.0, 0.0, 0.0], [1.0, 1.0, 0.0], [1.0, 1.0, 1.0]])
 
 
-class FingerModel(NamedTuple):
-    """Arrays derived once from :class:`~sma_grip_env.params.finger.FingerParams` for the hot path."""
+V3 = Annotated[np.ndarray, (3,)]
+M33 = Annotated[np.ndarray, (3, 3)]
 
-    l: np.ndarray          # PRBM link lengths (3,), m
+
+class FingerModel(NamedTuple):
+    """Arrays derived once from :class:`~sma_grip_env.params.finger.FingerParams` for the hot path.
+
+    The one field list of the finger's parameter block (:mod:`~sma_grip_env.physics.layout`:
+    the kernel's packing, unpacking and offsets come from it; :data:`FLAT` is the block alone)."""
+
+    l: V3                  # PRBM link lengths (3,), m
     x1: float              # x of joint 1, m
-    K: np.ndarray          # joint stiffnesses (3,), N m/rad
-    r: np.ndarray          # tendon moment arms (3,), m
-    mu: np.ndarray         # (3, 3) mass coupling coefficients, kg m^2
-    J: np.ndarray          # (3,) COM inertias, kg m^2
-    grav: np.ndarray       # (3,) g * sum_i m_i a_ij, N m
-    K_abs: np.ndarray      # (3, 3) eq. 4.28
-    B: np.ndarray          # (3, 3) Rayleigh damping, N m s
-    K_relax: np.ndarray    # (3,) Maxwell-branch stiffnesses of the SLS flexures, N m/rad
+    K: V3                  # joint stiffnesses (3,), N m/rad
+    r: V3                  # tendon moment arms (3,), m
+    mu: M33                # (3, 3) mass coupling coefficients, kg m^2
+    J: V3                  # (3,) COM inertias, kg m^2
+    grav: V3               # (3,) g * sum_i m_i a_ij, N m
+    K_abs: M33             # (3, 3) eq. 4.28
+    B: M33                 # (3, 3) Rayleigh damping, N m s
+    K_relax: V3            # (3,) Maxwell-branch stiffnesses of the SLS flexures, N m/rad
     tau_relax: float       # relaxation time, s
     flow_angle: float      # Eyring flow angle of the Maxwell dashpot, rad (0 = linear dashpot)
-    theta_c: np.ndarray    # (3,) contact angles L_f,i / (H - t_i), rad (section 2.3 step 4)
+    theta_c: V3            # (3,) contact angles L_f,i / (H - t_i), rad (section 2.3 step 4)
     k_c: float             # contact stiffness, N m/rad (0 = no contact)
     w_c: float             # smoothing width of the contact onset, rad
     beta_c: float          # stiffness-proportional damping of the contact, s (Rayleigh beta)
@@ -60,33 +68,9 @@ def _t3(a, o):
     return (a[o], a[o + 1], a[o + 2])
 
 
-@njit
-def _t33(a, o):
-    return (_t3(a, o), _t3(a, o + 3), _t3(a, o + 6))
-
-
-@njit
-def scalar_model_from_flat(P, o):
-    """A FingerModel of float tuples (3x3 matrices as row tuples) from the flat layout
-    l, x1, K, r, mu, J, grav, K_abs, B, K_relax, tau_relax, flow_angle starting at P[o].
-
-    The compiled equations index the model as ``fm.r[i]`` and ``fm.mu[j][k]``, so they run
-    on this form and on the array form alike; the tuple form holds no arrays, so passing it
-    through compiled calls costs no reference counting (the hot path uses it)."""
-    return FingerModel(_t3(P, o), P[o + 3], _t3(P, o + 4), _t3(P, o + 7), _t33(P, o + 10), _t3(P, o + 19),
-                       _t3(P, o + 22), _t33(P, o + 25), _t33(P, o + 34), _t3(P, o + 43), P[o + 46], P[o + 47],
-                       _t3(P, o + 48), P[o + 51], P[o + 52], P[o + 53])
-
-
-FLAT_FIELDS = (("l", 3), ("x1", 1), ("K", 3), ("r", 3), ("mu", 9), ("J", 3), ("grav", 3), ("K_abs", 9), ("B", 9),
-               ("K_relax", 3), ("tau_relax", 1), ("flow_angle", 1), ("theta_c", 3), ("k_c", 1), ("w_c", 1),
-               ("beta_c", 1))
-"""The flat layout of :func:`flatten` / :func:`scalar_model_from_flat` (field, length)."""
-
-
-def flatten(fm: FingerModel) -> np.ndarray:
-    """The model's numbers in the :data:`FLAT_FIELDS` layout."""
-    return np.concatenate([np.asarray(getattr(fm, name), dtype=float).reshape(n) for name, n in FLAT_FIELDS])
+FLAT = Flat(FingerModel)
+"""The finger block alone as a float vector (``FLAT.pack(fm)``, ``FLAT.unpack(P)``); the
+compiled kernels read it in its tuple form (:meth:`~sma_grip_env.physics.layout.Flat.compiled_unpack`)."""
 
 
 @njit
@@ -96,8 +80,11 @@ def _t33_2d(a):
 
 @njit
 def scalar_model(fm):
-    """The tuple form of an array FingerModel (see :func:`scalar_model_from_flat`); compiled
-    kernels that receive the array form convert once at entry."""
+    """The tuple form of an array FingerModel (3x3 matrices as row tuples). The compiled
+    equations index the model as ``fm.r[i]`` and ``fm.mu[j][k]``, so they run on this form
+    and on the array form alike; the tuple form holds no arrays, so passing it through
+    compiled calls costs no reference counting (the hot path uses it; compiled kernels that
+    receive the array form convert once at entry)."""
     return FingerModel(_t3(fm.l, 0), fm.x1, _t3(fm.K, 0), _t3(fm.r, 0), _t33_2d(fm.mu), _t3(fm.J, 0), _t3(fm.grav, 0),
                        _t33_2d(fm.K_abs), _t33_2d(fm.B), _t3(fm.K_relax, 0), fm.tau_relax, fm.flow_angle,
                        _t3(fm.theta_c, 0), fm.k_c, fm.w_c, fm.beta_c)

@@ -340,7 +340,7 @@ def reference_run(preset: Preset, bp: BenchProfile, dt_eval_s: float = REF_DT_S,
     model = S.build_model(preset.params, "full")
     n = int(math.floor(bp.duration_s / dt_eval_s + 1e-9))
     times = np.arange(n + 1) * dt_eval_s
-    if np.any(model.kinetics.dTM_dF > 0) or np.any(model.kinetics.dTA_dF > 0):
+    if np.any(model.kinetics.stress_shift_M_K_per_N > 0) or np.any(model.kinetics.stress_shift_A_K_per_N > 0):
         # the stress-shifted reference relaxes xi with tau = 10 us (reference.py): at rtol 1e-11
         # LSODA returns a non-finite state on the 2 A x 8 s profile; 1e-10 is the tightest that holds
         rtol = max(rtol, REF_RTOL_SHIFTED)
