@@ -35,7 +35,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .integrators import METHODS, step_by_method
+from .integrators import Integrator, step_by_method
 from .params.base import ParameterError
 from .params.presets import ModelParams
 from .physics import finger as fg
@@ -91,7 +91,7 @@ def build_model(params: ModelParams, scene: str | Scene = "full") -> Model:
     c = params.coil
     force = td.force_k(params.force, c)
     for xi in (0.0, 1.0):
-        theta, ok = _equilibrium_status(xi, np.zeros(3), fm, force)
+        theta, ok = _equilibrium_status(xi, np.zeros(3), fg.scalar_model(fm), force)
         if not ok or not np.all(np.abs(theta) < 2 * math.pi):
             raise ParameterError(f"the finger has no static equilibrium with the wire at xi = {xi:g} (tendon force "
                                  "and gravity against the flexures: the preset cannot hold a pose)")
@@ -151,6 +151,15 @@ with the finger moving fast; nominal runs change xi by < 0.035 per 5 ms and neve
 
 
 @njit
+def _finger_step(method, t, y, h, args):
+    """One finger step of the integrator ``method`` over the finger ODE (docs/model.md §5.1).
+
+    Not inlined: its callers (:func:`step_env_1` at two sites, :func:`_hold_xi_kernel`) share
+    one compiled copy of the four integrators instead of typing them once per call site."""
+    return step_by_method(method, finger_rhs, finger_jac, finger_dfdt, t, y, h, args)
+
+
+@njit
 def step_env_1(Te, xe, y, i, dt, n_sub, p, th, kin, fm, fo, dynamic, method, coriolis, relax, linear):
     """One env over one control step at current i: returns (T, xi, y, joule, convected) with
     the finger state y = (q, q', [theta_v]) (a new array), joule = sum_k i^2 R(xi_k) h and
@@ -171,20 +180,18 @@ def step_env_1(Te, xe, y, i, dt, n_sub, p, th, kin, fm, fo, dynamic, method, cor
         if dynamic:
             m = 1 if abs(x1 - xe) <= XI_SPLIT else int(math.ceil(abs(x1 - xe) / XI_SPLIT))
             if m == 1:
-                y = step_by_method(method, finger_rhs, finger_jac, finger_dfdt, k * h, y, h,
-                                   (xe, x1, k * h, h, fm, fo, coriolis, relax))
+                y = _finger_step(method, k * h, y, h, (xe, x1, k * h, h, fm, fo, coriolis, relax))
             else:  # the wire transformed fast: m finger steps, xi linear across them (docs/model.md §5.1)
                 hs = h / m
                 for j in range(m):
                     ta = k * h + j * hs
-                    y = step_by_method(method, finger_rhs, finger_jac, finger_dfdt, ta, y, hs,
-                                       (xe + (x1 - xe) * j / m, xe + (x1 - xe) * (j + 1) / m, ta, hs, fm, fo,
-                                        coriolis, relax))
+                    y = _finger_step(method, ta, y, hs, (xe + (x1 - xe) * j / m, xe + (x1 - xe) * (j + 1) / m, ta,
+                                                         hs, fm, fo, coriolis, relax))
         Te = T1
         xe = x1
     if not dynamic:
         th0 = np.array([y[0], y[1] - y[0], y[2] - y[1]])
-        theta, ok = fg.static_equilibrium_status_1(tendon_force_of_excursion_1, (xe, fo), th0, fm)
+        theta, ok = _equilibrium_status(xe, th0, fm, fo)
         if not ok:
             theta[:] = np.nan  # reported as a non-finite state
         y = y.copy()
@@ -238,7 +245,7 @@ def step_with_energy_terms(state: State, current_A, dt_s: float, model: Model) -
     conv = np.empty(B)
     sc = model.scene
     _step_kernel(T, xi, Y, cur, float(dt_s), n_substeps(dt_s, model), model.thermal, model.kinetics, model.finger,
-                 model.force, sc.finger_dynamics, METHODS[sc.integrator], sc.coriolis, model.relax,
+                 model.force, sc.finger_dynamics, Integrator[sc.integrator], sc.coriolis, model.relax,
                  model.linear_thermal, joule, conv)
     q = Y[:, 0:3]
     thv = Y[:, 6:9] if model.relax else fg.theta_from_q(q)
@@ -292,8 +299,7 @@ def equilibrium_theta(xi, model: Model, theta0=None):
 def _hold_xi_kernel(y, xi, n, h, method, fm, fo, coriolis, relax):
     fs = fg.scalar_model(fm)
     for k in range(n):
-        y = step_by_method(method, finger_rhs, finger_jac, finger_dfdt, k * h, y, h,
-                           (xi, xi, k * h, h, fs, fo, coriolis, relax))
+        y = _finger_step(method, k * h, y, h, (xi, xi, k * h, h, fs, fo, coriolis, relax))
     return y
 
 
@@ -311,7 +317,7 @@ def theta_after_holding(xi: float, duration_s: float, model: Model, state: State
     st = initial_state(model, (1,), xi=0.0) if state is None else state
     y = _pack(st, model, 1)[0]
     n = max(1, math.ceil(duration_s / sc.substep_s - 1e-9))
-    y = _hold_xi_kernel(y, float(xi), n, duration_s / n, METHODS[sc.integrator], model.finger, model.force,
+    y = _hold_xi_kernel(y, float(xi), n, duration_s / n, Integrator[sc.integrator], model.finger, model.force,
                         sc.coriolis, model.relax)
     if not np.all(np.isfinite(y)):
         raise FloatingPointError("non-finite finger state while holding xi")

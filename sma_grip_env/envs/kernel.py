@@ -22,18 +22,17 @@ names. Each env's state, book, action and outputs live in one float row and one 
 
 from __future__ import annotations
 
-import enum
 import math
 from typing import NamedTuple
 
 import numpy as np
 
 from .. import system as S
-from ..integrators import METHODS
+from ..integrators import Integrator
 from ..params import KELVIN_OFFSET
 from ..physics import finger as fg
 from ..physics import thermal
-from ..physics._jit import njit, njit_inline, njit_parallel, prange
+from ..physics._jit import njit, njit_parallel, prange
 from ..physics.layout import Columns, Flat
 from . import task as tk
 from .observation import N_OBS, N_OBS_MARKOV, force_1, observe_1, observe_markov_1
@@ -51,8 +50,6 @@ X_ACTION = X_BOOK + len(tk.BOOK_FLOAT)
 X_OUT = X_ACTION + 1
 N_X = X_OUT + len(tk.OUTPUTS)
 
-Integrator = enum.IntEnum("Integrator", METHODS)
-"""The scene's finger integrator, by name (:data:`sma_grip_env.integrators.METHODS`)."""
 
 
 class StepK(NamedTuple):
@@ -112,7 +109,7 @@ def _excursion(x, r):
     return fg.excursion_1(x[X_Q], x[X_Q + 1] - x[X_Q], x[X_Q + 2] - x[X_Q + 1], r)
 
 
-@njit_inline
+@njit
 def _env_step_one(e, Pe, X, XI, obs, fm, fo, tkk, stp):
     """Env ``e`` of :func:`env_step`; returns :data:`OK` or :data:`NON_FINITE`.
 

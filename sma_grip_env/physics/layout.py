@@ -38,6 +38,9 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from numba.core import types
+from numba.extending import intrinsic
+
 from ._jit import njit
 
 TAIL = "tail"
@@ -90,13 +93,49 @@ def _value_py(f: Field, x):
     return float(x)
 
 
+@intrinsic
+def _as_member(typingctx, value, cls):
+    """``cls(value)`` in compiled code (numba cannot call an IntEnum class): the int typed as
+    the enum's member type — the type numba gives a member passed in from Python. A block
+    built in Python and the same block read by a compiled unpacker therefore have one numba
+    type, and every function taking it compiles once (with an int for the mode instead, each
+    one compiled twice: a cold compile of the env step took ~50 % longer)."""
+    if not isinstance(cls, types.IntEnumClass) or not isinstance(value, types.Integer):
+        return None
+    member = types.IntEnumMember(cls.instance_class, cls.dtype)
+
+    def codegen(context, builder, sig, args):
+        return context.cast(builder, args[0], sig.args[0], cls.dtype)
+
+    return member(value, cls), codegen
+
+
+def _mode_name(f: Field) -> str:
+    """The global name under which generated source refers to a mode field's enum class."""
+    return f"_M_{f.mode.__name__}"
+
+
 def _expr(f: Field, at: str) -> str:
     """Source of the compiled read of a one-float field stored at ``at``."""
     if f.kind == "bool":
         return f"({at} != 0.0)"
-    if f.kind in ("int", "mode"):
+    if f.kind == "int":
         return f"int({at})"
+    if f.kind == "mode":
+        return f"_as_member(int({at}), {_mode_name(f)})"
     return at
+
+
+def _globals(blocks) -> dict[str, Any]:
+    """The names generated source refers to: the block classes ``_B0, _B1, ...``, the mode
+    enums and :func:`_as_member`."""
+    names: dict[str, Any] = {f"_B{j}": b for j, b in enumerate(blocks)}
+    for b in blocks:
+        for f in fields_of(b):
+            if f.kind == "mode":
+                names[_mode_name(f)] = f.mode
+    names["_as_member"] = _as_member
+    return names
 
 
 def _compile(name: str, src: str, owner: str, names: dict[str, Any], inline: bool = False):
@@ -177,7 +216,7 @@ class Flat:
         """A compiled ``name(P)`` returning the blocks' *tuple form* (arrays as tuples, 3x3
         matrices as row tuples, the tail as a view of ``P``): no arrays inside, so passing
         them through compiled calls costs no reference counting."""
-        names = {f"_B{j}": b for j, b in enumerate(self.blocks)}
+        names = _globals(self.blocks)
         parts = []
         for j, b in enumerate(self.blocks):
             args = []
@@ -255,23 +294,25 @@ class Columns:
 
     def compiled_set(self, name: str, owner: str):
         """A compiled ``name(Pe, e)``: parameter set ``e`` as blocks of 1-tuples (indexed
-        with 0, like the per-set arrays) and int modes — no arrays inside, nothing to
+        with 0, like the per-set arrays) and modes as members — no arrays inside, nothing to
         reference-count in the physics calls (the scalar kernel's form)."""
-        return self._compile(name, "Pe, e", owner, lambda r: f"int(Pe[{r}, e])", lambda r: f"(Pe[{r}, e],)", True)
+        return self._compile(name, "Pe, e", owner, "Pe[{r}, e]", lambda r: f"(Pe[{r}, e],)", True)
 
     def compiled_rows(self, name: str, owner: str):
         """A compiled ``name(Pe)``: the blocks with every float field a row of ``Pe``
-        (a view contiguous over the sets) and int modes (of set 0) — the form a kernel that
+        (a view contiguous over the sets) and modes as members (of set 0) — the form a kernel that
         runs the sets as SIMD lanes reads (``th.R_ohm[e]`` over ``e``)."""
-        return self._compile(name, "Pe", owner, lambda r: f"int(Pe[{r}, 0])", lambda r: f"Pe[{r}]", False)
+        return self._compile(name, "Pe", owner, "Pe[{r}, 0]", lambda r: f"Pe[{r}]", False)
 
-    def _compile(self, name, params, owner, mode_read, float_read, inline):
+    def _compile(self, name, params, owner, mode_at, float_read, inline):
         """Generate and compile ``name(params)`` returning the blocks, each field read from its
-        row ``r`` by ``mode_read(r)`` / ``float_read(r)`` (source text)."""
-        names = {f"_B{j}": b for j, b in enumerate(self.blocks)}
+        row ``r`` by ``float_read(r)`` (source text), a mode as its enum member from the float
+        at ``mode_at.format(r=r)``."""
+        names = _globals(self.blocks)
         parts = []
         for j, b in enumerate(self.blocks):
-            args = [(mode_read if f.kind == "mode" else float_read)(self._row[(b, f.name)]) for f in self.fields[b]]
+            args = [_expr(f, mode_at.format(r=self._row[(b, f.name)])) if f.kind == "mode"
+                    else float_read(self._row[(b, f.name)]) for f in self.fields[b]]
             parts.append(f"_B{j}(" + ", ".join(args) + ")")
         src = f"def {name}({params}):\n    return (" + "".join(p + ", " for p in parts) + ")\n"
         return _compile(name, src, owner, names, inline=inline)

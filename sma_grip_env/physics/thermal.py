@@ -189,7 +189,7 @@ def closed_form_1(th, e, T, i, h):
     return T_ss + (T - T_ss) * math.exp(-G * h / th.heat_capacity_J_K[e])
 
 
-@njit_inline
+@njit
 def _solve_enthalpy_1(E, xi_prev, C, mL, As, Af, Ms, Mf):
     """Solve C T + mL xi(T) = E, xi(T) = clip(xi_prev, xi_h(T), xi_c(T)): f is continuous
     and strictly increasing and xi in [0, 1] brackets the root in [(E - mL)/C, E/C];
@@ -227,7 +227,7 @@ def _enthalpy_trapezoid_1(kin, e, T, xi, h, mc, mL, Ta, P, G, sA, sM):
     return _solve_enthalpy_1(E, xi, C, mL, As, Af, Ms, Mf)
 
 
-@njit_inline
+@njit
 def _enthalpy_once_1(th, kin, e, T, xi, i, h, sA, sM):
     """One trapezoidal enthalpy step of length h (see :func:`enthalpy_step_1`); also returns
     the largest conductance G it used (the predictor's, at T, or the corrector's)."""

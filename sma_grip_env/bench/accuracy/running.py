@@ -13,7 +13,7 @@ import numpy as np
 
 from ... import system as S
 from ...envs.task import TaskConfig, compile_task
-from ...integrators import METHODS
+from ...integrators import Integrator
 from ...params import Preset, load_preset
 from ...physics._jit import njit
 from ...reference import simulate_reference
@@ -270,7 +270,7 @@ def run_kernel(model: S.Model, currents: np.ndarray, dt_s: float, state: S.State
     Y0 = S._pack(state, model, 1)
     return _drive(T0, xi0, Y0, np.ascontiguousarray(currents, dtype=float), float(dt_s),
                   S.n_substeps(dt_s, model), model.thermal, model.kinetics, model.finger, model.force,
-                  sc.finger_dynamics, METHODS[sc.integrator], sc.coriolis, model.relax, model.linear_thermal)
+                  sc.finger_dynamics, Integrator[sc.integrator], sc.coriolis, model.relax, model.linear_thermal)
 
 
 def fixed_step_run(model: S.Model, bp: BenchProfile, dt_s: float, min_time_s: float = 0.05,
