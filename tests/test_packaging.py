@@ -63,6 +63,8 @@ def test_ci_runs_the_slow_tests_too():
     ci = (ROOT / ".ci" / "run").read_text()
     assert "scripts/test.sh" in ci and "-m" not in ci.split("scripts/test.sh", 1)[1].split("\n", 1)[0]
     test_sh = (ROOT / "scripts" / "test.sh").read_text()
-    assert 'pytest "$@"' in test_sh and "not slow" not in test_sh
+    run = [ln for ln in test_sh.splitlines() if "-m pytest" in ln]
+    assert len(run) == 1 and run[0].rstrip().endswith('"$@"') and "not slow" not in test_sh and " -m " not in \
+        run[0].split("-m pytest", 1)[1]
     markers = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["pytest"]["ini_options"]["markers"]
     assert any(m.startswith("slow:") for m in markers)
