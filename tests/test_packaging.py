@@ -2,10 +2,14 @@
 files); training (torch, SB3, tqdm) and plotting (matplotlib) are extras that `[dev]`
 installs (issue 15, item 5)."""
 
+import os
+import shutil
 import subprocess
 import sys
 import tomllib
 from pathlib import Path
+
+import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 OPTIONAL = ("torch", "stable_baselines3", "matplotlib", "tqdm")
@@ -52,6 +56,42 @@ print("ok")
 
 def test_env_works_without_the_extras():
     out = subprocess.run([sys.executable, "-c", _SCRIPT], capture_output=True, text=True, cwd=ROOT, timeout=300)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.strip() == "ok"
+
+
+_MINIMAL = """
+import importlib.util
+import gymnasium as gym
+import sma_grip_env
+present = [m for m in OPTIONAL if importlib.util.find_spec(m) is not None]
+assert not present, present
+env = gym.make("SMAGrip-v0")
+obs, info = env.reset(seed=0)
+obs, r, term, trunc, info = env.step(env.action_space.sample())
+assert obs.shape == env.observation_space.shape and type(r) is float
+print("ok")
+"""
+
+
+@pytest.mark.slow
+def test_env_installs_and_runs_in_a_minimal_venv(tmp_path):
+    """A second venv with the project alone (``pip install -e .``: no extras): the extras are
+    really absent there, and the env is made and stepped. Uses the uv that scripts/setup.sh
+    installs (its download cache is warm after set-up, so this takes seconds)."""
+    uv = shutil.which("uv", path=str(Path(sys.executable).parent))
+    if uv is None:
+        pytest.skip("uv is not in the test venv (scripts/setup.sh installs it unless SMA_INSTALLER=pip)")
+    venv = tmp_path / "minimal"
+    env = {k: v for k, v in os.environ.items() if k != "VIRTUAL_ENV"}
+    subprocess.run([uv, "venv", "-q", "-p", sys.executable, str(venv)], check=True, env=env, timeout=120)
+    py = str(venv / "bin" / "python")
+    inst = subprocess.run([uv, "pip", "install", "-q", "-p", py, "--index-strategy", "unsafe-best-match",
+                           "-c", str(ROOT / "constraints.txt"), "-e", str(ROOT)],
+                          capture_output=True, text=True, env=env, timeout=600)
+    assert inst.returncode == 0, inst.stderr[-2000:]
+    out = subprocess.run([py, "-c", f"OPTIONAL = {OPTIONAL!r}\n" + _MINIMAL], capture_output=True, text=True,
+                         cwd=tmp_path, env=env, timeout=600)
     assert out.returncode == 0, out.stderr[-2000:]
     assert out.stdout.strip() == "ok"
 
