@@ -134,3 +134,21 @@ def reward(buf: K.Buffers) -> np.ndarray:
 def terminal(buf: K.Buffers) -> tuple[np.ndarray, np.ndarray]:
     """(terminated, truncated) of the last transition per env, bool arrays."""
     return buf.out[:, tk.O_TERMINATED] > 0.5, buf.out[:, tk.O_TRUNCATED] > 0.5
+
+
+class BufferViews:
+    """Pickling of an env adapter whose ``state`` / ``book`` are views into its kernel buffers
+    ``_buf`` (:func:`kernel.views`): the buffers are pickled once and the views rebuilt."""
+
+    def __getstate__(self):
+        d = dict(self.__dict__)
+        d["state"] = d["book"] = d["_views"] = None  # views into _buf: rebuilt on unpickling
+        d["_had_state"] = self.state is not None
+        return d
+
+    def __setstate__(self, d):
+        had = d.pop("_had_state", False)
+        self.__dict__.update(d)
+        self._views = K.views(self._buf)
+        if had:
+            self.state, self.book = self._views

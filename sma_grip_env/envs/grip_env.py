@@ -16,7 +16,7 @@ from . import task as tk
 from .observation import N_OBS, OBS_TABLE_MARKOV, obs_bounds, observation_table_markdown
 
 
-class SMAGripEnv(gym.Env):
+class SMAGripEnv(core.BufferViews, gym.Env):
     """
     ## Description
 
@@ -212,19 +212,6 @@ class SMAGripEnv(gym.Env):
         if self.render_mode == "human":
             self.render()
         return buf.obs[0].copy(), o[tk.O_REWARD], terminated, truncated, info
-
-    def __getstate__(self):
-        d = dict(self.__dict__)
-        d["state"] = d["book"] = d["_views"] = None  # views into _buf: rebuilt on unpickling
-        d["_had_state"] = self.state is not None
-        return d
-
-    def __setstate__(self, d):
-        had = d.pop("_had_state", False)
-        self.__dict__.update(d)
-        self._views = K.views(self._buf)
-        if had:
-            self.state, self.book = self._views
 
     def render(self):
         if self.render_mode is None:

@@ -38,7 +38,7 @@ from . import kernel as K
 from . import task as tk
 from .observation import obs_bounds
 
-class SMAGripVectorEnv(VectorEnv):
+class SMAGripVectorEnv(core.BufferViews, VectorEnv):
     """Batched SMAGrip (see :class:`~sma_grip_env.envs.grip_env.SMAGripEnv` for the task)."""
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 50, "autoreset_mode": AutoresetMode.SAME_STEP}
@@ -166,19 +166,6 @@ class SMAGripVectorEnv(VectorEnv):
                 extra = {"sampled_parameters": dict(self._sampled[i])} if self._sampled[i] else {}
                 infos = self._add_info(infos, {"final_obs": final_obs[j], "final_info": finals[i], **extra}, i)
         return obs, out[:, tk.O_REWARD].copy(), terminated, truncated, infos
-
-    def __getstate__(self):
-        d = dict(self.__dict__)
-        d["state"] = d["book"] = d["_views"] = None  # views into _buf: rebuilt on unpickling
-        d["_had_state"] = self.state is not None
-        return d
-
-    def __setstate__(self, d):
-        had = d.pop("_had_state", False)
-        self.__dict__.update(d)
-        self._views = K.views(self._buf)
-        if had:
-            self.state, self.book = self._views
 
     def render(self):
         if self.render_mode != "rgb_array":
