@@ -135,7 +135,7 @@ def simulate_experiment(preset: str | Preset = "default", scene: str | S.Scene =
     return {"t_s": t, "current_A": cur, "T_C": T - KELVIN_OFFSET, "xi": xi, "theta_rad": theta,
             "excursion_mm": exc * 1e3, "delta_mm": delta * 1e3, "force_N": F, "tip_x_mm": tip[:, 0] * 1e3,
             "tip_y_mm": tip[:, 1] * 1e3, "Theta_deg": np.degrees(tip[:, 2]),
-            "contact_margin_deg": np.degrees(np.asarray(model.finger.theta_c) - theta)}
+            "contact_margin_deg": np.degrees(np.asarray(model.finger.contact_angle_rad) - theta)}
 
 
 def released_state(model: S.Model, dt_s: float = 0.01, release_s: float | None = None) -> S.State:
@@ -339,8 +339,8 @@ def finger_under_tendon_force(preset: str | Preset = "thesis", force_N: float = 
         q, qd = y[:3], y[3:]
         F = force_N * min(t / ramp_s, 1.0)
         Q = fg.tendon_generalized_force(F, fm)
-        acc = np.linalg.solve(fg.mass_matrix(q, fm), Q - fm.K_abs @ q - fm.B @ qd - fg.gravity_torque(q, fm)
-                              - fg.coriolis(q, qd, fm))
+        acc = np.linalg.solve(fg.mass_matrix(q, fm), Q - fm.K_abs_Nm_per_rad @ q - fm.B_Nms_per_rad @ qd
+                              - fg.gravity_torque(q, fm) - fg.coriolis(q, qd, fm))
         return np.concatenate([qd, acc])
 
     sol = solve_ivp(rhs, (0.0, duration_s), np.zeros(6), method="LSODA", rtol=1e-9, atol=1e-12)

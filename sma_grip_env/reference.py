@@ -60,7 +60,7 @@ def _rhs_shift(t, z, i, th, kin, fm, fo, coriolis, relax):
     """z = (T, xi, q, q', [theta_v]) with the stress-shifted kinetics (module docstring)."""
     T, xi = z[0], z[1]
     y = z[2:]
-    F = S.tendon_1(S.fg.excursion_1(y[0], y[1] - y[0], y[2] - y[1], fm.r), xi, fo)[0]
+    F = S.tendon_1(S.fg.excursion_1(y[0], y[1] - y[0], y[2] - y[1], fm.r_m), xi, fo)[0]
     kA, kM = kin.stress_shift_A_K_per_N[0], kin.stress_shift_M_K_per_N[0]
     As, Af, Ms, Mf = thermal.shifted_1(kin, 0, kA * F, kM * F)
     mc, mL = th.heat_capacity_J_K[0], th.latent_heat_J[0]

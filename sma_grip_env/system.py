@@ -97,7 +97,7 @@ def build_model(params: ModelParams, scene: str | Scene = "full") -> Model:
                                  "and gravity against the flexures: the preset cannot hold a pose)")
     th, kin, linear = thermal_blocks(c, params.thermal, params.kinetics, sc)
     return Model(params=params, scene=sc, finger=fm, thermal=th, kinetics=kin, force=force, linear_thermal=linear,
-                 relax=bool(np.any(fm.K_relax > 0)))
+                 relax=bool(np.any(fm.K_relax_Nm_per_rad > 0)))
 
 
 def thermal_blocks(coil, thermal_params, kinetics_params, scene: Scene,
@@ -172,7 +172,7 @@ def step_env_1(Te, xe, y, i, dt, n_sub, p, th, kin, fm, fo, dynamic, method, cor
     for k in range(n_sub):
         # stress shift of the transformation temperatures from the tendon force at the
         # sub-step's start (docs/model.md §3.2; frozen over the sub-step, like the splitting)
-        F = tendon_1(fg.excursion_1(y[0], y[1] - y[0], y[2] - y[1], fm.r), xe, fo)[0] \
+        F = tendon_1(fg.excursion_1(y[0], y[1] - y[0], y[2] - y[1], fm.r_m), xe, fo)[0] \
             if (cM > 0.0 or cA > 0.0) else 0.0
         T1, x1, dJ, dC, _ = thermal.substep_1(th, kin, p, Te, xe, i, h, cA * F, cM * F, linear)
         J += dJ

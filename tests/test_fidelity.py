@@ -85,8 +85,8 @@ def test_compliance_is_in_the_static_equilibrium():
     exc = float(fg.tendon_excursion(th, m.finger))
     F = S.tendon_1(exc, 0.0, m.force)[0]
     q = fg.q_from_theta(th)
-    grav = np.array([sum(m.finger.grav[j] * math.cos(q[j]) for j in range(i, 3)) for i in range(3)])
-    res = m.finger.K * th + grav + fg.contact_torque(th, m.finger) - m.finger.r * F
+    grav = np.array([sum(m.finger.grav_Nm[j] * math.cos(q[j]) for j in range(i, 3)) for i in range(3)])
+    res = m.finger.K_Nm_per_rad * th + grav + fg.contact_torque(th, m.finger) - m.finger.r_m * F
     assert np.max(np.abs(res)) < 1e-10
     rigid = S.build_model(_with_force(DEFAULT, k_t_N_m=math.inf), "full")
     assert float(fg.tendon_excursion(S.equilibrium_theta(0.0, rigid), m.finger)) > exc + 1e-4
@@ -101,7 +101,7 @@ def test_contact_angles_are_section_2_3_step_4():
 
 def test_contact_torque_is_c1_and_the_gradient_of_its_energy():
     fm = S.build_model(DEFAULT.params, "full").finger
-    tc, w, k = fm.theta_c[1], fm.w_c, fm.k_c
+    tc, w, k = fm.contact_angle_rad[1], fm.contact_smoothing_rad, fm.contact_stiffness_Nm_per_rad
     assert fg.contact_torque_1(tc - 1e-3, tc, k, w) == (0.0, 0.0)
     for p in (1e-9, w - 1e-12, w, w + 1e-12):  # force and slope continuous at the onset and at w
         a, b = fg.contact_torque_1(tc + p, tc, k, w)
@@ -128,7 +128,7 @@ def test_energy_conserved_through_contact():
     their contact angles instead of passing through."""
     fm = _undamped_contact_model()
     fo = S.build_model(THESIS.params, "full").force._replace(delta0_m=0.0)  # thesis law, xi = 0: F = 0
-    th0 = fm.theta_c - np.radians(3.0)
+    th0 = fm.contact_angle_rad - np.radians(3.0)
     y0 = np.concatenate([fg.q_from_theta(th0), [4.0, 8.0, 12.0]])  # rad/s, toward the stops
 
     def rhs(t, y):
@@ -140,8 +140,8 @@ def test_energy_conserved_through_contact():
     E = fg.kinetic_energy(q, qd, fm) + fg.potential_energy(q, fm)
     assert np.max(np.abs(E - E[0])) / E[0] < 1e-6
     theta = fg.theta_from_q(q)
-    assert np.max(theta - fm.theta_c) > fm.w_c       # the stops were hit ...
-    assert np.max(theta - fm.theta_c) < np.radians(15.0)  # ... and held (no pass-through)
+    assert np.max(theta - fm.contact_angle_rad) > fm.contact_smoothing_rad  # the stops were hit ...
+    assert np.max(theta - fm.contact_angle_rad) < np.radians(15.0)  # ... and held (no pass-through)
 
 
 @pytest.mark.slow
@@ -153,15 +153,15 @@ def test_static_equilibrium_stops_at_contact():
     free = fg.build_finger_model(dataclasses.replace(DEFAULT.params.finger, contact_stiffness_Nm_per_rad=0.0))
     th_free = fg.static_equilibrium_under_force(40.0, free)
     th = fg.static_equilibrium_under_force(40.0, fm)
-    assert np.any(th_free > fm.theta_c + np.radians(10))
-    bound = 40.0 * np.max(fm.r) / fm.k_c + fm.w_c / 2
-    assert np.all(th <= fm.theta_c + bound + 1e-12)
+    assert np.any(th_free > fm.contact_angle_rad + np.radians(10))
+    bound = 40.0 * np.max(fm.r_m) / fm.contact_stiffness_Nm_per_rad + fm.contact_smoothing_rad / 2
+    assert np.all(th <= fm.contact_angle_rad + bound + 1e-12)
 
 
 def test_contact_free_presets_unchanged():
     """thesis: no contact (chapter 4 models none), no compliance, no stress shift."""
     m = S.build_model(THESIS.params, "full")
-    assert m.finger.k_c == 0.0 and m.force.tendon_compliance_m_N == 0.0
+    assert m.finger.contact_stiffness_Nm_per_rad == 0.0 and m.force.tendon_compliance_m_N == 0.0
     assert float(m.kinetics.stress_shift_M_K_per_N[0]) == 0.0 and float(m.kinetics.stress_shift_A_K_per_N[0]) == 0.0
 
 

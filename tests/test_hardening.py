@@ -183,7 +183,7 @@ def test_no_static_equilibrium_message():
     # with the contact stops (docs/model.md §2.10) the same soft finger rests on them instead
     m = S.build_model(override(DEFAULT, {"finger": {"E_Pa": 1e6}}).params)
     theta = S.equilibrium_theta(1.0, m)
-    assert np.all(theta > m.finger.theta_c) and np.all(theta < m.finger.theta_c + np.radians(10))
+    assert np.all(theta > m.finger.contact_angle_rad) and np.all(theta < m.finger.contact_angle_rad + np.radians(10))
 
 
 # ------------------------------------------------------------------ 7. one time limit

@@ -112,6 +112,41 @@ def test_thermal_fields_carry_the_parameter_names_and_derived_formulas():
     assert th.R_M_ohm[0] == p.thermal.resistivity_M_ohm_m * (c.wire_length_m / c.cross_section_m2)
 
 
+def test_finger_and_task_fields_carry_the_parameter_names_and_units():
+    """docs/model.md §5.7: a FingerModel field that is a finger.* parameter or a FingerParams
+    property has its name and its value; the TaskK reward weights are the reward.* keys,
+    reward_<key> with the unit the weight is applied per (task.advance_1)."""
+    import re
+    import types
+
+    from sma_grip_env.params import load_preset
+
+    fp = load_preset("default").params.finger
+    fm = fg.build_finger_model(fp)
+    named = [n for n in fg.FingerModel._fields if hasattr(fp, n)]
+    assert set(named) == {"l_m", "joint1_x_m", "K_Nm_per_rad", "r_m", "J_com_kgm2", "contact_angle_rad",
+                          "relax_time_s", "relax_flow_angle_rad", "contact_stiffness_Nm_per_rad",
+                          "contact_smoothing_rad", "beta_rayleigh_s"}
+    for n in named:
+        np.testing.assert_array_equal(np.asarray(getattr(fm, n), dtype=float),
+                                      np.asarray(getattr(fp, n), dtype=float), err_msg=n)
+    assert all(re.search(r"_(m|s|rad|Nm|kgm2|Nm_per_rad|Nms_per_rad)$", n) for n in fg.FingerModel._fields)
+
+    weights = tk.RewardWeights(time=1.5, overheat=2.5, not_held=3.5, energy=0.25, shaping=0.5, shaping_thermal=0.75,
+                               damage=11.0, shaping_gamma=0.97)
+    cfg = tk.TaskConfig(reward=weights)
+    nums = {n: 0.0 for n in tk.Task._fields if n not in ("config", "preset", "model")}
+    tkk = tk.task_k(types.SimpleNamespace(config=cfg, **nums))
+    units = {"time": "_per_s", "overheat": "_per_s_per_10K", "not_held": "_per_s", "energy": "_per_J"}
+    for key in tk.RewardWeights.__dataclass_fields__:
+        if key == "shaping_thermal_to":  # a mode of the potential, compiled into warm_to_K
+            continue
+        name = f"reward_{key}{units.get(key, '')}"
+        assert getattr(tkk, name) == getattr(weights, key), key
+    assert [n for n in tkk._fields if n.startswith("reward_")] == \
+        [f"reward_{k}{units.get(k, '')}" for k in tk.RewardWeights.__dataclass_fields__ if k != "shaping_thermal_to"]
+
+
 @pytest.mark.parametrize("knob, rows", [
     ("convection_scale", {"convection_scale"}),
     ("resistance_scale", {"R_ohm", "R_M_ohm", "R_A_ohm"}),

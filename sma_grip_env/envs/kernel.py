@@ -139,7 +139,7 @@ def _env_step_one(e, Pe, X, XI, obs, fm, fo, tkk, stp):
     cur_last = cur
     for k in range(stp.action_repeat):
         T0 = x[X_T]
-        ex_prev = _excursion(x, fm.r)
+        ex_prev = _excursion(x, fm.r_m)
         cur_last = 0.0 if stp.release_interlock and not tk.grip_command_1(bi[tk.I_PHASE]) else cur
         T1, xi1, y, joule, _ = S.step_env_1(T0, x[X_XI], x[X_Q:X_Q + ny].copy(), cur_last, tkk.dt_s, stp.n_substeps,
                                             0, thr, kinr, fm, fo, stp.finger_dynamics, stp.integrator, stp.coriolis,
@@ -155,7 +155,7 @@ def _env_step_one(e, Pe, X, XI, obs, fm, fo, tkk, stp):
         for j in range(N_STATE):
             if not math.isfinite(x[j]):
                 status = NON_FINITE
-        ex = _excursion(x, fm.r)
+        ex = _excursion(x, fm.r_m)
         F = S.tendon_1(ex, xi1, fo)[0]
         tk.advance_1(tkk, x[X_BOOK:X_ACTION], bi, ex_prev, T0, ex, F, T1, joule, o)
         reward += o[tk.O_REWARD]
@@ -165,9 +165,9 @@ def _env_step_one(e, Pe, X, XI, obs, fm, fo, tkk, stp):
         truncated = not terminated and bi[tk.I_EP_STEPS] * tkk.dt_s >= tkk.max_episode_s - 1e-9
         if terminated or truncated or status != OK:
             break
-        if k < stp.action_repeat - 1 and tkk.w_shaping_gamma != 1.0:
+        if k < stp.action_repeat - 1 and tkk.reward_shaping_gamma != 1.0:
             # the inner step's phi is paid at gamma = 1: shaping telescopes over the decision
-            payback += (1.0 - tkk.w_shaping_gamma) * tk.potential_1(bi[tk.I_PHASE], bi[tk.I_CYCLE], ex, T1, tkk)
+            payback += (1.0 - tkk.reward_shaping_gamma) * tk.potential_1(bi[tk.I_PHASE], bi[tk.I_CYCLE], ex, T1, tkk)
     if stp.action_repeat > 1:
         x[X_BOOK + tk.B_EP_RETURN] += payback
         o[tk.O_REWARD] = reward + payback

@@ -357,14 +357,15 @@ class TaskK(NamedTuple):
     max_episode_s: float
     dt_s: float
     I_max_A: float
-    w_time: float
-    w_overheat: float
-    w_not_held: float
-    w_energy: float
-    w_shaping: float
-    w_shaping_thermal: float
-    w_damage: float
-    w_shaping_gamma: float
+    # the reward weights: reward.<key> of RewardWeights, with the unit each is applied per (advance_1)
+    reward_time_per_s: float               # reward.time: per second of an unfinished episode
+    reward_overheat_per_s_per_10K: float   # reward.overheat: per second per 10 K above T_max
+    reward_not_held_per_s: float           # reward.not_held: per second holding below the hold threshold
+    reward_energy_per_J: float             # reward.energy: per joule of Joule heat
+    reward_shaping: float                  # reward.shaping: weight of the closure potential (unitless)
+    reward_shaping_thermal: float          # reward.shaping_thermal: weight of the warmth potential (unitless)
+    reward_damage: float                   # reward.damage: one-off, when the damage temperature ends the episode
+    reward_shaping_gamma: float            # reward.shaping_gamma: the agent's discount (1.0 when None)
 
 
 def task_k(task: Task, dt: float | None = None) -> TaskK:
@@ -408,8 +409,8 @@ def potential_1(phase, cycle, excursion_m, T_K, tkk):
     """Shaping potential phi of one env (see :func:`potential`)."""
     p = min(max(progress_1(excursion_m, tkk), -0.5), 1.5)
     warm = min(max((T_K - tkk.warm_from_K) / (tkk.warm_to_K - tkk.warm_from_K), 0.0), 1.0)
-    u = tkk.w_shaping * p + tkk.w_shaping_thermal * warm
-    C = 2.0 * (tkk.w_shaping + tkk.w_shaping_thermal)
+    u = tkk.reward_shaping * p + tkk.reward_shaping_thermal * warm
+    C = 2.0 * (tkk.reward_shaping + tkk.reward_shaping_thermal)
     if phase == DONE:
         return C * (tkk.n_cycles + 1.0)
     base = C * cycle
@@ -495,11 +496,12 @@ def advance_1(tkk, bf, bi, ex_prev, T_prev, ex, F, T, joule, out):
     damaged = T > tkk.T_damage_K
     phi0 = potential_1(phase, cycle0, ex_prev, T_prev, tkk)
     phi1 = potential_1(new_phase, cycle, ex, T, tkk)
-    reward = -(tkk.w_time * dt
-               + tkk.w_overheat * dt * max(T - tkk.T_max_K, 0.0) / 10.0
-               + tkk.w_not_held * dt * (1.0 if holding and not closed_now else 0.0)
-               + tkk.w_energy * joule)
-    reward = reward + (tkk.w_shaping_gamma * phi1 - phi0) - (tkk.w_damage + tkk.w_time * tkk.max_episode_s) * (1.0 if damaged else 0.0)
+    reward = -(tkk.reward_time_per_s * dt
+               + tkk.reward_overheat_per_s_per_10K * dt * max(T - tkk.T_max_K, 0.0) / 10.0
+               + tkk.reward_not_held_per_s * dt * (1.0 if holding and not closed_now else 0.0)
+               + tkk.reward_energy_per_J * joule)
+    reward = reward + (tkk.reward_shaping_gamma * phi1 - phi0) \
+        - (tkk.reward_damage + tkk.reward_time_per_s * tkk.max_episode_s) * (1.0 if damaged else 0.0)
     if not active:
         reward = 0.0
 
