@@ -101,6 +101,14 @@ class EnvHandle:
             return self._task_cache[key]
         return self.base_task
 
+    def cycle_for(self, i: int) -> int | None:
+        """Sub-env i's index of the current cycle (completed cycles), or None for a bare task."""
+        src = self._env if self._env is not None else self._venv
+        book = getattr(src, "book", None)
+        if book is None:
+            return None
+        return int(np.asarray(book.cycle).reshape(-1)[0 if self._env is not None else i])
+
     def state_for(self, i: int):
         from .. import system as S
 

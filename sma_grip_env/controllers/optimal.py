@@ -88,9 +88,15 @@ T_ON_RANGE = (0.4, 0.25)
 HOLD_MARGINS_K = (-1.0, -0.3, 0.0, 0.5)   # T_hold options around T_hold* (plus "no hold")
 N_ZOOM = 3               # refinement rounds ...
 N_FINE = 11              # ... of this many t_on points, each 5x finer
+N_EDGE = 4               # then rounds of bisection of the knife edge below the best pulse ...
+N_EDGE_POINTS = 8        # ... with this many interior points each (interval / 9 per round)
 HOLD_ACTIVE_FRACTION = 0.25   # stage 2 when the hold margin is below this part of (closed - hold)
 N_THERMOSTAT = 9         # thermostat-like T_hold options on [As, T_max - 1 K] (hysteretic flexures)
 T_LEVEL_SPAN = 3.0       # stage 2: t_level up to this many t_full (+ t_hold)
+PRE_LEADS_STEPS = (1, 2, 3, 5, 8, 12, 16, 20, 25, 30, 40, 50)   # pre-heat: leads before the open crossing (steps)
+PRE_DELAYS_STEPS = (0, 1)      # crossing delays (steps) whose most-heating pre-heat is planned through
+N_PRE_EDGE = 3                 # bisection rounds of the lead at the delay boundary ...
+N_PRE_EDGE_POINTS = 6          # ... with this many interior points
 DE_POP = 32              # differential evolution: population ...
 DE_GENERATIONS = 30      # ... and generations
 
@@ -148,10 +154,19 @@ class Rollout(NamedTuple):
     hold_failed: np.ndarray       # dropped because the finger fell below the hold threshold
     first_close_s: np.ndarray     # grip command -> closed threshold, even if the candidate fails later
     currents_A: list[np.ndarray] | None   # applied currents per step (record=True)
+    end_state: S.State            # the state at the open crossing (the next grip command; nan if not finished)
 
 
 def _excursion(state: S.State, task: tk.Task) -> np.ndarray:
     return S.fg.tendon_excursion(S.fg.theta_from_q(state.q), task.model.finger)
+
+
+def _batch_of(state: S.State, B: int) -> S.State:
+    """``state`` with batch B: a batch of one is repeated, a batch of B is copied."""
+    n = int(np.shape(state.T_K)[0])
+    if n not in (1, B):
+        raise ValueError(f"rollout: start state batch {n} does not match {B} candidates")
+    return S.State(*(np.repeat(np.asarray(a, dtype=float), B // n, axis=0) for a in state))
 
 
 def _overlap(a0, a1, b0, b1):
@@ -160,14 +175,21 @@ def _overlap(a0, a1, b0, b1):
 
 def rollout(task: tk.Task, state0: S.State, t_on_s, T_hold_K, level=0.0, t_level_s=0.0, *,
             T_close_K=np.nan, bound_s: float = math.inf, horizon_s: float = HORIZON_S, record: bool = False,
-            prune: bool = True) -> Rollout:
+            prune: bool = True, offset_s=0.0, pre_start_s=np.nan, pre_s=0.0) -> Rollout:
     """Simulate one cycle from ``state0`` (batch of one, at a grip command) for every
     candidate schedule: ``I_max`` for ``t_on_s``, then ``level * I_max`` for ``t_level_s``,
     then the regulation at ``T_close_K`` until closed (nan = the hold's) and at ``T_hold_K``
-    while holding (nan = no current), no current after release (see the module docstring).
-    Arguments broadcast to one value per candidate."""
-    t_on, T_hold, lev, t_lev, T_close = (np.array(v, dtype=float) for v in np.broadcast_arrays(
-        np.atleast_1d(np.asarray(t_on_s, dtype=float)), T_hold_K, level, t_level_s, T_close_K))
+    while holding (nan = no current), no current after release but the pre-heat: ``I_max``
+    from ``pre_start_s`` after the release command for ``pre_s`` (nan: none; see the module
+    docstring).
+    Arguments broadcast to one value per candidate; ``state0`` is a batch of one or one
+    start state per candidate. Pruning (``prune``, ``bound_s``) compares ``offset_s`` + the
+    cycle time (per candidate: time already spent before this cycle, for the pre-heat's
+    two-cycle objective)."""
+    t_on, T_hold, lev, t_lev, T_close, pre0, pre_len = (np.array(v, dtype=float) for v in np.broadcast_arrays(
+        np.atleast_1d(np.asarray(t_on_s, dtype=float)), T_hold_K, level, t_level_s, T_close_K, pre_start_s, pre_s))
+    pre0 = np.where(np.isfinite(pre0), pre0, math.inf)
+    pre1 = pre0 + pre_len
     B = t_on.size
     cfg = task.config
     dt, I_max = float(cfg.dt_s), float(cfg.I_max_A)
@@ -176,8 +198,9 @@ def rollout(task: tk.Task, state0: S.State, t_on_s, T_hold_K, level=0.0, t_level
     n_sub = S.n_substeps(dt, model)
     h_sub = dt / n_sub
     t_end = t_on + t_lev
+    off = np.broadcast_to(np.asarray(offset_s, dtype=float), (B,))
 
-    st = S.State(*(np.repeat(np.asarray(a, dtype=float).reshape((1,) + np.shape(a)[1:]), B, axis=0) for a in state0))
+    st = _batch_of(state0, B)
     book = tk.new_book(B, st.T_K)
     ids = np.arange(B)
     ex_prev = _excursion(st, task)
@@ -195,6 +218,7 @@ def rollout(task: tk.Task, state0: S.State, t_on_s, T_hold_K, level=0.0, t_level
     best = float(bound_s)
     max_steps = int(math.ceil(horizon_s / dt))
     hold_cur = np.empty(B)
+    end = S.State(*(np.full((B,) + np.shape(a)[1:], np.nan) for a in st))
 
     for k in range(max_steps):
         if ids.size == 0:
@@ -210,7 +234,10 @@ def rollout(task: tk.Task, state0: S.State, t_on_s, T_hold_K, level=0.0, t_level
         hc = _hold_currents(model.thermal, model.kinetics, st.T_K, st.xi, F_now, np.where(after, target, np.nan),
                             I_max, h_sub, n_sub, model.linear_thermal, hold_cur[:ids.size])
         grip = tk.grip_command(book.phase)
-        cur = np.where(grip, np.where(after, hc, heat), 0.0)
+        # the pre-heat, by the time since the release command (the opening's t_phase)
+        tp = book.t_phase
+        pre = I_max * np.sqrt(_overlap(tp, tp + dt, pre0[ids], pre1[ids]) / dt)
+        cur = np.where(grip, np.where(after, hc, heat), np.where(book.phase == tk.OPENING, pre, 0.0))
         engaged[ids[grip & after & (hc > 0)]] = True
         ga = grip & after
         min_T[ids[ga]] = np.minimum(min_T[ids[ga]], st.T_K[ga])
@@ -245,10 +272,12 @@ def rollout(task: tk.Task, state0: S.State, t_on_s, T_hold_K, level=0.0, t_level
             out_ol[j] = metrics["open_latency_s"][ok_done]
             out_pk[j] = metrics["peak_temperature_C"][ok_done]
             out_en[j] = metrics["energy_J"][ok_done]
+            for a_end, a_new in zip(end, new):
+                a_end[j] = a_new[ok_done]
             if prune:
-                best = min(best, float(np.min(ct)))
+                best = min(best, float(np.min(ct + off[j])))
         dead |= done
-        dead |= book.t_cycle > best + 1e-9
+        dead |= book.t_cycle + off[ids] > best + 1e-9
         if np.any(dead):
             keep = ~dead
             ids = ids[keep]
@@ -259,7 +288,7 @@ def rollout(task: tk.Task, state0: S.State, t_on_s, T_hold_K, level=0.0, t_level
             st, ex_prev = new, ex
     feasible = np.isfinite(out_ct)
     return Rollout(out_ct, out_score, out_cl, out_ol, out_pk, out_en, feasible, engaged, margin, min_T, hold_failed, out_fc,
-                   [np.asarray(r) for r in recs] if record else None)
+                   [np.asarray(r) for r in recs] if record else None, end)
 
 
 # ------------------------------------------------------------------ the plan
@@ -279,6 +308,9 @@ class Plan(NamedTuple):
     currents_A: np.ndarray         # per control step from the grip command (0 after release)
     feasible: bool
     evaluations: int
+    pre_start_s: float = math.nan  # pre-heat (I_max) from this long after the release command ...
+    pre_s: float = 0.0             # ... for this long (0: none)
+    next_cycle_s: float = math.nan  # the next cycle's planned time from this plan's end state (pre-heat search)
 
 
 INFEASIBLE = Plan(math.nan, 0.0, 0.0, None, None, math.inf, math.nan, math.nan, math.nan, math.nan, np.zeros(0), False, 0)
@@ -305,8 +337,13 @@ def _key_of(r: Rollout, i: int) -> tuple[float, float]:
 
 
 def plan_cycle(task: tk.Task, state0: S.State, *, horizon_s: float = HORIZON_S, seed: int = 0,
-               t_on_margin_s: float = 0.0) -> Plan:
+               t_on_margin_s: float = 0.0, next_plan=None) -> Plan:
     """Time-optimal schedule for one cycle from ``state0`` (at the grip command).
+
+    ``next_plan``: when another cycle follows and the env lets current through while
+    releasing, a function ``state -> Plan`` that plans the next cycle (without a pre-heat of
+    its own) from its grip command; then the pre-heat at the end of this cycle's opening is
+    searched (:func:`_search_preheat`) for the least time of this cycle and the next.
 
     ``t_on_margin_s`` > 0 lengthens the full-current pulse of the optimum found by that much
     (a demonstration for behaviour cloning that does not sit on the knife edge: a pulse
@@ -369,6 +406,25 @@ def plan_cycle(task: tk.Task, state0: S.State, *, horizon_s: float = HORIZON_S, 
                 x_best, k_best = (tt[i], TT[i], 0.0, 0.0, CC[i]), _key_of(r, i)
                 eng, marg = r.hold_engaged[i], r.hold_margin_m[i]
         step *= 2.0 / (N_FINE - 1)
+    if not regulated and x_best[0] > 0:
+        # the knife edge: the cycle is fastest for the shortest pulse that still closes (the
+        # closing creeps, the opening starts cooler); bisect the interval below the best
+        # pulse (one zoom spacing) between the pulses that close and those that stall
+        lo, hi = max(x_best[0] - step, dt / 100), x_best[0]
+        for _ in range(N_EDGE):
+            pts = np.linspace(lo, hi, N_EDGE_POINTS + 2)[1:-1]
+            r = rollout(task, state0, pts, x_best[1], T_close_K=np.nan, horizon_s=min(horizon_s, k_best[0] + 2.0),
+                        prune=False)
+            evals += pts.size
+            if not np.any(r.feasible):
+                lo = pts[-1]
+                continue
+            i = int(np.lexsort((r.score_s, r.cycle_time_s))[0])
+            if _key_of(r, i) < k_best:
+                x_best, k_best = (pts[i], x_best[1], 0.0, 0.0, x_best[4]), _key_of(r, i)
+                eng, marg = r.hold_engaged[i], r.hold_margin_m[i]
+            j = int(np.argmax(r.feasible))            # the shortest pulse that closes
+            lo, hi = (pts[j - 1] if j > 0 else lo), pts[j]
 
     # stage 2, when the hold constraint is what limits the cycle (the finger comes close to
     # the hold threshold, or the hold current is used):
@@ -407,6 +463,15 @@ def plan_cycle(task: tk.Task, state0: S.State, *, horizon_s: float = HORIZON_S, 
     t_on = t_on + t_on_margin_s if t_on > 0 else t_on
     final = rollout(task, state0, [t_on], [T_h], lev, t_lev, T_close_K=[T_c], horizon_s=horizon_s, record=True)
     evals += 1
+    pre0, pre_len, next_s = math.nan, 0.0, math.nan
+    if next_plan is not None and final.feasible[0]:
+        pre0, pre_len, next_s, n_ev = _search_preheat(task, state0, (t_on, T_h, lev, t_lev, T_c), final, next_plan,
+                                                      horizon_s)
+        evals += n_ev
+        if pre_len > 0:
+            final = rollout(task, state0, [t_on], [T_h], lev, t_lev, T_close_K=[T_c], horizon_s=horizon_s, record=True,
+                            pre_start_s=pre0, pre_s=pre_len)
+            evals += 1
     used_hold = bool(final.hold_engaged[0])
     return Plan(t_on_s=float(t_on), level=float(lev), t_level_s=float(t_lev),
                 T_close_C=float(T_c - KELVIN_OFFSET) if np.isfinite(T_c) else None,
@@ -414,7 +479,75 @@ def plan_cycle(task: tk.Task, state0: S.State, *, horizon_s: float = HORIZON_S, 
                 cycle_time_s=float(final.cycle_time_s[0]), close_latency_s=float(final.close_latency_s[0]),
                 open_latency_s=float(final.open_latency_s[0]), peak_temperature_C=float(final.peak_temperature_C[0]),
                 energy_J=float(final.energy_J[0]), currents_A=final.currents_A[0], feasible=bool(final.feasible[0]),
-                evaluations=evals)
+                evaluations=evals, pre_start_s=float(pre0), pre_s=float(pre_len), next_cycle_s=float(next_s))
+
+
+def _search_preheat(task: tk.Task, state0: S.State, x, base: Rollout, next_plan, horizon_s: float):
+    """The pre-heat at the end of the opening: full current from ``lead`` before the open
+    crossing of the schedule ``x`` (``base``: its rollout) for ``length``. The wire warms
+    below As, where xi is frozen, while the finger's lag keeps it moving to the open
+    threshold; the next cycle starts warmer. Objective: this cycle's time (the pre-heat may
+    delay the crossing) plus the next cycle's planned time (``next_plan`` from the state at
+    the crossing). Candidates: leads on :data:`PRE_LEADS_STEPS` with lengths of the whole
+    lead and of half of it; per crossing delay in :data:`PRE_DELAYS_STEPS` steps, the one
+    that puts the most heat in is planned through, and the leads of the best are then
+    bisected at the delay boundary (:data:`N_PRE_EDGE` rounds). Returns
+    (pre_start_s, pre_s, next cycle's time, evaluations); pre_s = 0 when no pre-heat beats
+    none."""
+    dt = float(task.config.dt_s)
+    t_on, T_h, lev, t_lev, T_c = x
+    ct0, L0 = float(base.cycle_time_s[0]), float(base.open_latency_s[0])
+    ref = next_plan(S.State(*(a[:1] for a in base.end_state)))
+    evals = ref.evaluations
+    best = (ct0 + ref.cycle_time_s, math.nan, 0.0, ref.cycle_time_s)     # (total, start, length, next)
+    if not ref.feasible:
+        return best[1], best[2], best[3], evals
+
+    def run(start, length):
+        r = rollout(task, state0, np.full(start.size, t_on), T_h, lev, t_lev, T_close_K=T_c, pre_start_s=start,
+                    pre_s=length, horizon_s=min(horizon_s, ct0 + 2.0), prune=False)
+        return r, np.round((r.cycle_time_s - ct0) / dt)
+
+    leads = np.array(PRE_LEADS_STEPS, dtype=float) * dt
+    leads = leads[leads < L0 - dt]
+    starts = np.concatenate([L0 - leads, L0 - leads])
+    lens = np.concatenate([leads, 0.5 * leads])
+    r, delay = run(starts, lens)
+    evals += starts.size
+    for dl in PRE_DELAYS_STEPS:
+        sel = r.feasible & (delay == dl)
+        if not np.any(sel):
+            continue
+        i = int(np.argmax(np.where(sel, r.energy_J, -np.inf)))
+        # the longest lead of this delay that still heats more: bisect toward the next lead
+        lo_lead, length_frac = L0 - starts[i], lens[i] / (L0 - starts[i])
+        longer = leads[leads > lo_lead + 1e-12]
+        hi_lead = float(longer[0]) if longer.size else lo_lead
+        s_i, l_i, e_i = starts[i], lens[i], r.energy_J[i]
+        for _ in range(N_PRE_EDGE if hi_lead > lo_lead else 0):
+            lead = np.linspace(lo_lead, hi_lead, N_PRE_EDGE_POINTS + 2)[1:-1]
+            rr, dd = run(L0 - lead, length_frac * lead)
+            evals += lead.size
+            good = rr.feasible & (dd == dl)
+            if np.any(good):
+                k = int(np.argmax(np.where(good, rr.energy_J, -np.inf)))
+                if rr.energy_J[k] > e_i:
+                    s_i, l_i, e_i = L0 - lead[k], length_frac * lead[k], rr.energy_J[k]
+                    lo_lead = lead[k]
+                bad = lead[(lead > lo_lead) & ~good]
+                hi_lead = float(bad[0]) if bad.size else hi_lead
+            else:
+                hi_lead = float(lead[0])
+        fin, _ = run(np.array([s_i]), np.array([l_i]))
+        evals += 1
+        if not fin.feasible[0]:
+            continue
+        nxt = next_plan(S.State(*(a[:1] for a in fin.end_state)))
+        evals += nxt.evaluations
+        total = float(fin.cycle_time_s[0]) + nxt.cycle_time_s
+        if nxt.feasible and total < best[0] - 1e-9:
+            best = (total, float(s_i), float(l_i), nxt.cycle_time_s)
+    return best[1], best[2], best[3], evals
 
 
 # ------------------------------------------------------------------ the controller
@@ -448,15 +581,16 @@ class OptimalController(Controller):
     # ``get(key) -> Plan | None`` and ``put(key, plan)`` (sma_grip_env.distributed's Ray store)
     plan_store: Any = None
 
-    def __init__(self, horizon_s: float = HORIZON_S, t_on_margin_s: float = 0.0) -> None:
+    def __init__(self, horizon_s: float = HORIZON_S, t_on_margin_s: float = 0.0, preheat: bool = True) -> None:
         super().__init__()
         self.horizon_s = float(horizon_s)
         self.t_on_margin_s = float(t_on_margin_s)
+        self.preheat = bool(preheat)
         self.plans: list[Plan] = []
         self.last_plan: Plan | None = None
 
     def settings(self) -> dict[str, Any]:
-        return {"horizon_s": self.horizon_s, "t_on_margin_s": self.t_on_margin_s}
+        return {"horizon_s": self.horizon_s, "t_on_margin_s": self.t_on_margin_s, "preheat": self.preheat}
 
     def _on_reset(self) -> None:
         if self.task.config.action_repeat != 1:
@@ -473,12 +607,21 @@ class OptimalController(Controller):
         state = self.handle.state_for(i) if self.handle.has_state else None
         if state is None:
             state = _state_from_obs(obs_row, task)
-        key = (_key(task, state), self.horizon_s, self.t_on_margin_s)
+        cycle = self.handle.cycle_for(i)
+        # the pre-heat needs a next cycle in this episode and current while releasing
+        # (not with release_interlock; not with a bare task, whose cycle count is unknown)
+        preheat = self.preheat and not task.config.release_interlock and cycle is not None \
+            and cycle + 1 < task.config.n_cycles
+        return self._plan(task, state, preheat)
+
+    def _plan(self, task: tk.Task, state: S.State, preheat: bool) -> Plan:
+        key = (_key(task, state), self.horizon_s, self.t_on_margin_s, preheat)
         plan = self._CACHE.get(key)
         if plan is None and self.plan_store is not None:
             plan = self.plan_store.get(key)
         if plan is None:
-            plan = plan_cycle(task, state, horizon_s=self.horizon_s, t_on_margin_s=self.t_on_margin_s)
+            nxt = (lambda st: self._plan(task, st, False)) if preheat else None
+            plan = plan_cycle(task, state, horizon_s=self.horizon_s, t_on_margin_s=self.t_on_margin_s, next_plan=nxt)
             if self.plan_store is not None:
                 self.plan_store.put(key, plan)
             if len(self._CACHE) >= self._CACHE_MAX:
@@ -496,9 +639,9 @@ class OptimalController(Controller):
             self._sched[i] = plan.currents_A if plan.feasible else None
             self._step[i] = 0
         for i in range(self.n_envs):
-            if phase[i] == OPENING:
-                continue
             sched = self._sched[i]
+            if phase[i] == OPENING and sched is None:
+                continue
             k = self._step[i]
             if sched is not None and k < sched.size:
                 out[i] = sched[k]
