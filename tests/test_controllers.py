@@ -170,7 +170,8 @@ def test_optimal_preheat_widens_the_family(default_runs):
     run = default_runs["optimal"]
     plans = run.extra["plans"][:3]
     bound = run.extra["cycle_time_bound_s_mean"]
-    assert bound <= OLD_FAMILY_BOUND_S + 1e-9
+    # the knife-edge bisection alone gains a step in cycles 1 and 2 (20.62, 19.90, 19.94 s: 20.1533 s)
+    assert bound <= OLD_FAMILY_BOUND_S - 0.01
     assert plans[2].pre_s == 0.0 and np.isnan(plans[2].pre_start_s)
     if any(p.pre_s > 0 for p in plans[:2]):
         assert bound < OLD_FAMILY_BOUND_S - 0.005

@@ -5,9 +5,11 @@ Method (direct optimization over switching times and levels)
 --------------------------------------------------------------
 The cycle time is ``close latency + t_hold + open latency``; ``t_hold`` is fixed by the
 task, the release command comes ``t_hold`` after the finger first reaches the closed
-threshold, and the opening is passive (cooling), so the best current after release is
-zero. What the schedule decides is how fast the finger closes and how hot (and how
-austenitic) the wire is at release. The schedule family (the task's physical limit:
+threshold, and the opening is passive (cooling), so current after release cannot shorten
+this cycle — but the next grip command follows the open crossing at once, and heat put in
+just before it starts the next cycle warmer (the pre-heat, item 6). What the schedule
+decides is how fast the finger closes, how hot (and how austenitic) the wire is at
+release, and how warm the next cycle starts. The schedule family (the task's physical limit:
 heat at full current, hold at the lowest temperature that keeps the finger closed, cut
 the current at release):
 
@@ -26,7 +28,12 @@ the current at release):
    the static equilibrium: the cooling curve Mf -> Ms at the austenite fraction whose
    equilibrium is the hold threshold (:func:`hold_temperature_K`; conservative for the
    hysteretic flexures, whose return branch lies below the equilibrium);
-5. no current from the release command on.
+5. no current from the release command on, but
+6. the pre-heat: ``I_max`` from ``pre_start_s`` after the release command for ``pre_s``
+   (continuous, partial steps with the Joule heat of their fraction), searched only when
+   another cycle follows in the episode and the env lets current through while releasing
+   (not with ``release_interlock``). The wire warms below As, where xi is frozen, while the
+   finger's lag keeps it moving to the open threshold.
 
 Every candidate is simulated with :func:`sma_grip_env.system.step_with_energy` and the
 task's own bookkeeping (:func:`sma_grip_env.envs.task.advance`) at the env's ``dt`` from
@@ -49,8 +56,13 @@ only when the hold constraint limits the cycle (the hold current is used, or the
 comes within 25 % of (closed - hold) of the hold threshold):
 ``scipy.optimize.differential_evolution`` (vectorized, population 32, 30 generations,
 seeded with the stage-1 optimum) over (t_on, level, t_level, T_close, T_hold option). The
-result is the cycle-time lower bound that the controller reports (``plans``,
-``last_plan``; ``cycle_time_bound_s_mean`` in the evaluation).
+Family (a)'s knife edge (the shortest pulse that still closes is the fastest cycle) is then
+bisected below the best ``t_on`` (:data:`N_EDGE` rounds). Pre-heat (``next_plan`` given:
+:func:`_search_preheat`): this cycle's time plus the next cycle's planned time from the
+state at the crossing, over leads before the crossing and pulse lengths. The result is the
+cycle-time lower bound that the controller reports (``plans``, ``last_plan``;
+``cycle_time_bound_s_mean`` in the evaluation): the mean over an episode's cycles, each
+measured with the pre-heat that the previous cycle's plan put in.
 
 Receding horizon: every cycle is planned from the state at its own grip command (later
 cycles start warm), so multi-cycle episodes and randomized parameters (read per episode
@@ -305,7 +317,7 @@ class Plan(NamedTuple):
     open_latency_s: float
     peak_temperature_C: float
     energy_J: float
-    currents_A: np.ndarray         # per control step from the grip command (0 after release)
+    currents_A: np.ndarray         # per control step from the grip command to the open crossing (0 after release but the pre-heat)
     feasible: bool
     evaluations: int
     pre_start_s: float = math.nan  # pre-heat (I_max) from this long after the release command ...
