@@ -167,9 +167,10 @@ OLD_FAMILY_BOUND_S = 20.1667
 
 
 def test_optimal_preheat_widens_the_family(default_runs):
-    """The widened family (pre-heat at the end of the opening, the knife-edge bisection) is at
-    least as good as the old one on the default env, and strictly better where a pre-heat is
-    used; the last cycle has no next cycle to pre-heat for; the env measures the plans exactly."""
+    """The widened family (the knife-edge bisection; the pre-heat at the end of the opening only
+    with ``preheat=True``, never chosen on the default env) is better than the old one on the
+    default env; the last cycle has no next cycle to pre-heat for; where a pre-heat is used it
+    lies in the opening."""
     run = default_runs["optimal"]
     plans = run.extra["plans"][:3]
     bound = run.extra["cycle_time_bound_s_mean"]

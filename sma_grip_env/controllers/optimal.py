@@ -57,8 +57,10 @@ comes within 25 % of (closed - hold) of the hold threshold):
 ``scipy.optimize.differential_evolution`` (vectorized, population 32, 30 generations,
 seeded with the stage-1 optimum) over (t_on, level, t_level, T_close, T_hold option). The
 Family (a)'s knife edge (the shortest pulse that still closes is the fastest cycle) is then
-bisected below the best ``t_on`` (:data:`N_EDGE` rounds). Pre-heat (``next_plan`` given:
-:func:`_search_preheat`): this cycle's time plus the next cycle's planned time from the
+bisected below the best ``t_on`` (:data:`N_EDGE` rounds). Pre-heat (opt-in,
+``OptimalController(preheat=True)``: ~2.7x the planning CPU of a nominal episode; the default
+plans the bound of the ``release_interlock`` MDP, which on the default env is also the plain
+env's, docs/controllers.md; ``next_plan`` given: :func:`_search_preheat`): this cycle's time plus the next cycle's planned time from the
 state at the crossing, over leads before the crossing and pulse lengths. The result is the
 cycle-time lower bound that the controller reports (``plans``, ``last_plan``;
 ``cycle_time_bound_s_mean`` in the evaluation): the mean over an episode's cycles, each
@@ -594,7 +596,7 @@ class OptimalController(Controller):
     # ``get(key) -> Plan | None`` and ``put(key, plan)`` (sma_grip_env.distributed's Ray store)
     plan_store: Any = None
 
-    def __init__(self, horizon_s: float = HORIZON_S, t_on_margin_s: float = 0.0, preheat: bool = True) -> None:
+    def __init__(self, horizon_s: float = HORIZON_S, t_on_margin_s: float = 0.0, preheat: bool = False) -> None:
         super().__init__()
         self.horizon_s = float(horizon_s)
         self.t_on_margin_s = float(t_on_margin_s)
