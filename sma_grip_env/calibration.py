@@ -135,7 +135,7 @@ def simulate_experiment(preset: str | Preset = "default", scene: str | S.Scene =
     return {"t_s": t, "current_A": cur, "T_C": T - KELVIN_OFFSET, "xi": xi, "theta_rad": theta,
             "excursion_mm": exc * 1e3, "delta_mm": delta * 1e3, "force_N": F, "tip_x_mm": tip[:, 0] * 1e3,
             "tip_y_mm": tip[:, 1] * 1e3, "Theta_deg": np.degrees(tip[:, 2]),
-            "contact_margin_deg": np.degrees(np.asarray(model.finger.theta_c) - theta)}
+            "contact_margin_deg": np.degrees(np.asarray(model.finger.contact_angle_rad) - theta)}
 
 
 def released_state(model: S.Model, dt_s: float = 0.01, release_s: float | None = None) -> S.State:
@@ -339,8 +339,8 @@ def finger_under_tendon_force(preset: str | Preset = "thesis", force_N: float = 
         q, qd = y[:3], y[3:]
         F = force_N * min(t / ramp_s, 1.0)
         Q = fg.tendon_generalized_force(F, fm)
-        acc = np.linalg.solve(fg.mass_matrix(q, fm), Q - fm.K_abs @ q - fm.B @ qd - fg.gravity_torque(q, fm)
-                              - fg.coriolis(q, qd, fm))
+        acc = np.linalg.solve(fg.mass_matrix(q, fm), Q - fm.K_abs_Nm_per_rad @ q - fm.B_Nms_per_rad @ qd
+                              - fg.gravity_torque(q, fm) - fg.coriolis(q, qd, fm))
         return np.concatenate([qd, acc])
 
     sol = solve_ivp(rhs, (0.0, duration_s), np.zeros(6), method="LSODA", rtol=1e-9, atol=1e-12)
@@ -372,7 +372,7 @@ def chapter4_integrated(preset: str | Preset = "thesis", current_A: float = 2.0,
 
 
 # ------------------------------------------------------------------ the finger's own F-D loop
-from .integrators import METHODS, step_by_method  # noqa: E402
+from .integrators import Integrator, step_by_method  # noqa: E402
 from .physics._jit import njit  # noqa: E402
 
 _STAGE_SPAN_M = 0.1  # stage travel represented by "xi" = 1 in the linear force law
@@ -389,7 +389,7 @@ def _stage_kernel(y, u, h, n_sub, fm, fo, coriolis, relax, out_y):
         for j in range(n_sub):
             x0 = xa + (xb - xa) * j / n_sub
             x1 = xa + (xb - xa) * (j + 1) / n_sub
-            y = step_by_method(0, S.finger_rhs, S.finger_jac, S.finger_dfdt, j * hs, y, hs,
+            y = step_by_method(Integrator.ros2, S.finger_rhs, S.finger_jac, S.finger_dfdt, j * hs, y, hs,
                                (x0, x1, j * hs, hs, fm, fo, coriolis, relax))
         out_y[k + 1] = y
     return out_y
@@ -412,9 +412,9 @@ def finger_force_displacement(preset: str | Preset = "default", pull_mm: float =
     pre = load_preset(preset)
     model = S.build_model(pre.params, "full")
     # the stage pulls through the preset's tendon (series compliance, docs/model.md §2.4)
-    c_t = model.force.c_t
-    fo = S.ForceK(model=0, delta0=_STAGE_SPAN_M, k=stage_N_m, delta_max=_STAGE_SPAN_M, grid0=0.0, dgrid=1.0,
-                  table=np.zeros(2), c_t=c_t)
+    c_t = model.force.tendon_compliance_m_N
+    fo = S.ForceK(model=S.td.ForceLaw.thesis, delta0_m=_STAGE_SPAN_M, k_N_m=stage_N_m, delta_max_m=_STAGE_SPAN_M,
+                  table_start_m=0.0, table_step_m=1.0, table_N=np.zeros(2), tendon_compliance_m_N=c_t)
     seg = [(pull_s, 0.0, pull_mm), (hold_s, pull_mm, pull_mm), (return_s, pull_mm, 0.0), (rest_s, 0.0, 0.0)]
     t, u, ph = [0.0], [0.0], [0]
     for i, (dur, a, b) in enumerate(seg):

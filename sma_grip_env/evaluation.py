@@ -134,14 +134,14 @@ def run_episodes(controller, *, episodes: int, seed: int = 0, env_kwargs: dict[s
         want_trace = record_trace and start == 0
         rows = [(0.0, 0.0, obs[0].copy())] if want_trace else None
         for k in range(max_steps):
-            n_log = len(getattr(controller, "plan_log", ()))
+            n_log = controller.n_plans()
             o = obs
             if done.any():   # finished sub-envs run on (autoreset) unused: show them "released"
                 o = obs.copy()
                 o[done, _GRIP] = 0.0
                 o[done, _HOLDING] = 0.0
             action = controller.act(o)
-            for i, plan in getattr(controller, "plan_log", ())[n_log:]:
+            for i, plan in controller.plans_since(n_log):
                 if not done[i]:       # plans for autoreset episodes after the evaluated one do not count
                     kept_plans[start + i].append(plan)
             obs, _, term, trunc, info = venv.step(action)

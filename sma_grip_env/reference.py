@@ -41,13 +41,13 @@ from .physics._jit import njit
 @njit
 def _rhs(t, z, i, xi_seg, th, kin, fm, fo, coriolis, relax):
     T = z[0]
-    As, Af, Ms, Mf = kin.As[0], kin.Af[0], kin.Ms[0], kin.Mf[0]
+    As, Af, Ms, Mf = kin.As_K[0], kin.Af_K[0], kin.Ms_K[0], kin.Mf_K[0]
     xi = kn.update_xi_1(xi_seg, T, As, Af, Ms, Mf)
     slope = kn.branch_slope_1(T, xi_seg, As, Af, Ms, Mf)
     P = i * i * thermal.resistance_1(th, 0, xi)
     G = thermal.conductance_1(th, 0, T)
     out = np.empty(z.shape[0])
-    out[0] = (P - G * (T - th.T_amb[0])) / (th.mc[0] + th.mL[0] * slope)
+    out[0] = (P - G * (T - th.T_amb_K[0])) / (th.heat_capacity_J_K[0] + th.latent_heat_J[0] * slope)
     out[1:] = S.finger_rhs(0.0, z[1:], xi, xi, 0.0, 1.0, fm, fo, coriolis, relax)
     return out
 
@@ -60,11 +60,11 @@ def _rhs_shift(t, z, i, th, kin, fm, fo, coriolis, relax):
     """z = (T, xi, q, q', [theta_v]) with the stress-shifted kinetics (module docstring)."""
     T, xi = z[0], z[1]
     y = z[2:]
-    F = S.tendon_1(S.fg.excursion_1(y[0], y[1] - y[0], y[2] - y[1], fm.r), xi, fo)[0]
-    kA, kM = kin.dTA_dF[0], kin.dTM_dF[0]
+    F = S.tendon_1(S.fg.excursion_1(y[0], y[1] - y[0], y[2] - y[1], fm.r_m), xi, fo)[0]
+    kA, kM = kin.stress_shift_A_K_per_N[0], kin.stress_shift_M_K_per_N[0]
     As, Af, Ms, Mf = thermal.shifted_1(kin, 0, kA * F, kM * F)
-    mc, mL = th.mc[0], th.mL[0]
-    a = i * i * thermal.resistance_1(th, 0, xi) - thermal.conductance_1(th, 0, T) * (T - th.T_amb[0])
+    mc, mL = th.heat_capacity_J_K[0], th.latent_heat_J[0]
+    a = i * i * thermal.resistance_1(th, 0, xi) - thermal.conductance_1(th, 0, T) * (T - th.T_amb_K[0])
     # the play operator as a fast relaxation toward it (continuous in the state, so LSODA's
     # steps do not collapse at the branch switches): xi' = (clip(xi, xi_h, xi_c) - xi) / tau
     target = min(max(xi, kn.cosine_curve_1(T, As, Af)), kn.cosine_curve_1(T, Mf, Ms))
@@ -111,7 +111,7 @@ def simulate_reference(state: S.State, segments, t_eval, model: S.Model, rtol=1e
     if not model.scene.finger_dynamics:
         raise ValueError("the reference mode integrates the finger dynamics: use a dynamic scene")
     t_eval = np.asarray(t_eval, dtype=float)
-    if np.any(model.kinetics.dTM_dF > 0) or np.any(model.kinetics.dTA_dF > 0):
+    if np.any(model.kinetics.stress_shift_M_K_per_N > 0) or np.any(model.kinetics.stress_shift_A_K_per_N > 0):
         return _simulate_shifted(state, segments, t_eval, model, rtol, atol, method)
     out: list[S.State | None] = [None] * len(t_eval)
     z = np.concatenate([[float(state.T_K)], S._pack(state, model, 1)[0]])
@@ -129,12 +129,12 @@ def simulate_reference(state: S.State, segments, t_eval, model: S.Model, rtol=1e
             raise RuntimeError(f"reference solver failed: {sol.message}")
         for k in idx:
             zk = sol.y[:, np.searchsorted(times, t_eval[k])]
-            xi_k = kn.update_xi_1(xi_seg, zk[0], kin.As[0], kin.Af[0], kin.Ms[0], kin.Mf[0])
+            xi_k = kn.update_xi_1(xi_seg, zk[0], kin.As_K[0], kin.Af_K[0], kin.Ms_K[0], kin.Mf_K[0])
             q, qd = zk[1:4], zk[4:7]
             thv = zk[7:10] if model.relax else S.fg.theta_from_q(q)
             out[k] = S.State(T_K=np.asarray(zk[0]), xi=np.asarray(float(xi_k)), q=q, qd=qd, theta_v=thv)
         z = sol.y[:, -1]
-        xi_seg = float(kn.update_xi_1(xi_seg, z[0], kin.As[0], kin.Af[0], kin.Ms[0], kin.Mf[0]))
+        xi_seg = float(kn.update_xi_1(xi_seg, z[0], kin.As_K[0], kin.Af_K[0], kin.Ms_K[0], kin.Mf_K[0]))
     if any(o is None for o in out):
         raise ValueError("t_eval outside the segments")
     return out

@@ -31,11 +31,11 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Any, NamedTuple
+from typing import NamedTuple
 
 import numpy as np
 
-from .integrators import METHODS, step_by_method
+from .integrators import Integrator, step_by_method
 from .params.base import ParameterError
 from .params.presets import ModelParams
 from .physics import finger as fg
@@ -80,7 +80,7 @@ class Model(NamedTuple):
 
     @property
     def delta0_m(self) -> float:
-        return self.force.delta0
+        return self.force.delta0_m
 
 
 def build_model(params: ModelParams, scene: str | Scene = "full") -> Model:
@@ -91,21 +91,23 @@ def build_model(params: ModelParams, scene: str | Scene = "full") -> Model:
     c = params.coil
     force = td.force_k(params.force, c)
     for xi in (0.0, 1.0):
-        theta, ok = _equilibrium_status(xi, np.zeros(3), fm, force)
+        theta, ok = _equilibrium_status(xi, np.zeros(3), fg.scalar_model(fm), force)
         if not ok or not np.all(np.abs(theta) < 2 * math.pi):
             raise ParameterError(f"the finger has no static equilibrium with the wire at xi = {xi:g} (tendon force "
                                  "and gravity against the flexures: the preset cannot hold a pose)")
-    return Model(params=params, scene=sc, finger=fm, force=force, relax=bool(np.any(fm.K_relax > 0)),
-                 **_thermal_parts(params, sc))
+    th, kin, linear = thermal_blocks(c, params.thermal, params.kinetics, sc)
+    return Model(params=params, scene=sc, finger=fm, thermal=th, kinetics=kin, force=force, linear_thermal=linear,
+                 relax=bool(np.any(fm.K_relax_Nm_per_rad > 0)))
 
 
-def _thermal_parts(params: ModelParams, sc: Scene) -> dict[str, Any]:
-    """The Model fields built from the thermal and kinetics blocks (one place for both
-    :func:`build_model` and :func:`with_thermal_params`)."""
-    th = params.thermal if sc.latent_heat else dataclasses.replace(params.thermal, latent_heat_J_kg=0.0)
-    return {"thermal": thermal.thermal_k(params.coil, th),
-            "kinetics": thermal.kinetics_k(params.kinetics, coil=params.coil),
-            "linear_thermal": thermal.is_linear(th)}
+def thermal_blocks(coil, thermal_params, kinetics_params, scene: Scene,
+                   n: int = 1) -> tuple[thermal.ThermalK, thermal.KineticsK, bool]:
+    """The kernel's thermal and kinetics blocks of n identical wires and whether the closed-form
+    thermal step is exact, for a scene (without latent heat when the scene has none): the one
+    place the parameters become the kernel's (build_model, randomized resets)."""
+    latent = scene.latent_heat
+    return (thermal.thermal_k(coil, thermal_params, n, latent), thermal.kinetics_k(kinetics_params, n, coil),
+            thermal.is_linear(thermal_params, latent))
 
 
 def same_mechanics(a: ModelParams, b: ModelParams) -> bool:
@@ -120,7 +122,8 @@ def with_thermal_params(model: Model, params: ModelParams) -> Model:
     old = model.params
     if not same_mechanics(params, old):
         raise ValueError("with_thermal_params: only thermal and kinetics parameters may differ")
-    return model._replace(params=params, **_thermal_parts(params, model.scene))
+    th, kin, linear = thermal_blocks(params.coil, params.thermal, params.kinetics, model.scene)
+    return model._replace(params=params, thermal=th, kinetics=kin, linear_thermal=linear)
 
 
 @njit
@@ -134,11 +137,9 @@ def with_parameter_sets(model: Model, presets_params: list[ModelParams]) -> Mode
     Only thermal and kinetics parameters may differ between envs (the finger and the force
     law are shared); each set was validated when its ModelParams was built.
     """
-    th = [dataclasses.replace(p.thermal, latent_heat_J_kg=0.0) if not model.scene.latent_heat else p.thermal
-          for p in presets_params]
-    return model._replace(
-        thermal=thermal.stack_k([thermal.thermal_k(p.coil, t) for p, t in zip(presets_params, th)]),
-        kinetics=thermal.stack_k([thermal.kinetics_k(p.kinetics, coil=p.coil) for p in presets_params]))
+    blocks = [thermal_blocks(p.coil, p.thermal, p.kinetics, model.scene) for p in presets_params]
+    return model._replace(thermal=thermal.stack_k([b[0] for b in blocks]),
+                          kinetics=thermal.stack_k([b[1] for b in blocks]))
 
 
 # ------------------------------------------------------------------ the step kernel
@@ -150,6 +151,15 @@ with the finger moving fast; nominal runs change xi by < 0.035 per 5 ms and neve
 
 
 @njit
+def _finger_step(method, t, y, h, args):
+    """One finger step of the integrator ``method`` over the finger ODE (docs/model.md §5.1).
+
+    Not inlined: its callers (:func:`step_env_1` at two sites, :func:`_hold_xi_kernel`) share
+    one compiled copy of the four integrators instead of typing them once per call site."""
+    return step_by_method(method, finger_rhs, finger_jac, finger_dfdt, t, y, h, args)
+
+
+@njit
 def step_env_1(Te, xe, y, i, dt, n_sub, p, th, kin, fm, fo, dynamic, method, coriolis, relax, linear):
     """One env over one control step at current i: returns (T, xi, y, joule, convected) with
     the finger state y = (q, q', [theta_v]) (a new array), joule = sum_k i^2 R(xi_k) h and
@@ -157,12 +167,12 @@ def step_env_1(Te, xe, y, i, dt, n_sub, p, th, kin, fm, fo, dynamic, method, cor
     h = dt / n_sub
     J = 0.0
     Cv = 0.0
-    cM = kin.dTM_dF[p]
-    cA = kin.dTA_dF[p]
+    cM = kin.stress_shift_M_K_per_N[p]
+    cA = kin.stress_shift_A_K_per_N[p]
     for k in range(n_sub):
         # stress shift of the transformation temperatures from the tendon force at the
         # sub-step's start (docs/model.md §3.2; frozen over the sub-step, like the splitting)
-        F = tendon_1(fg.excursion_1(y[0], y[1] - y[0], y[2] - y[1], fm.r), xe, fo)[0] \
+        F = tendon_1(fg.excursion_1(y[0], y[1] - y[0], y[2] - y[1], fm.r_m), xe, fo)[0] \
             if (cM > 0.0 or cA > 0.0) else 0.0
         T1, x1, dJ, dC, _ = thermal.substep_1(th, kin, p, Te, xe, i, h, cA * F, cM * F, linear)
         J += dJ
@@ -170,20 +180,18 @@ def step_env_1(Te, xe, y, i, dt, n_sub, p, th, kin, fm, fo, dynamic, method, cor
         if dynamic:
             m = 1 if abs(x1 - xe) <= XI_SPLIT else int(math.ceil(abs(x1 - xe) / XI_SPLIT))
             if m == 1:
-                y = step_by_method(method, finger_rhs, finger_jac, finger_dfdt, k * h, y, h,
-                                   (xe, x1, k * h, h, fm, fo, coriolis, relax))
+                y = _finger_step(method, k * h, y, h, (xe, x1, k * h, h, fm, fo, coriolis, relax))
             else:  # the wire transformed fast: m finger steps, xi linear across them (docs/model.md §5.1)
                 hs = h / m
                 for j in range(m):
                     ta = k * h + j * hs
-                    y = step_by_method(method, finger_rhs, finger_jac, finger_dfdt, ta, y, hs,
-                                       (xe + (x1 - xe) * j / m, xe + (x1 - xe) * (j + 1) / m, ta, hs, fm, fo,
-                                        coriolis, relax))
+                    y = _finger_step(method, ta, y, hs, (xe + (x1 - xe) * j / m, xe + (x1 - xe) * (j + 1) / m, ta,
+                                                         hs, fm, fo, coriolis, relax))
         Te = T1
         xe = x1
     if not dynamic:
         th0 = np.array([y[0], y[1] - y[0], y[2] - y[1]])
-        theta, ok = fg.static_equilibrium_status_1(tendon_force_of_excursion_1, (xe, fo), th0, fm)
+        theta, ok = _equilibrium_status(xe, th0, fm, fo)
         if not ok:
             theta[:] = np.nan  # reported as a non-finite state
         y = y.copy()
@@ -200,7 +208,7 @@ def _step_kernel(T, xi, Y, current, dt, n_sub, th, kin, fm, fo, dynamic, method,
     """Advance every env of the batch by one control step (in place); joule[e] gets the
     electrical energy sum_k i^2 R(xi_k) h of the step, convected[e] the heat the enthalpy
     sub-steps lost to the air (see :func:`step_env_1`)."""
-    per_env = th.T_amb.shape[0] > 1
+    per_env = th.T_amb_K.shape[0] > 1
     fs = fg.scalar_model(fm)
     for e in range(T.shape[0]):
         T[e], xi[e], Y[e], joule[e], convected[e] = step_env_1(
@@ -237,7 +245,7 @@ def step_with_energy_terms(state: State, current_A, dt_s: float, model: Model) -
     conv = np.empty(B)
     sc = model.scene
     _step_kernel(T, xi, Y, cur, float(dt_s), n_substeps(dt_s, model), model.thermal, model.kinetics, model.finger,
-                 model.force, sc.finger_dynamics, METHODS[sc.integrator], sc.coriolis, model.relax,
+                 model.force, sc.finger_dynamics, Integrator[sc.integrator], sc.coriolis, model.relax,
                  model.linear_thermal, joule, conv)
     q = Y[:, 0:3]
     thv = Y[:, 6:9] if model.relax else fg.theta_from_q(q)
@@ -291,8 +299,7 @@ def equilibrium_theta(xi, model: Model, theta0=None):
 def _hold_xi_kernel(y, xi, n, h, method, fm, fo, coriolis, relax):
     fs = fg.scalar_model(fm)
     for k in range(n):
-        y = step_by_method(method, finger_rhs, finger_jac, finger_dfdt, k * h, y, h,
-                           (xi, xi, k * h, h, fs, fo, coriolis, relax))
+        y = _finger_step(method, k * h, y, h, (xi, xi, k * h, h, fs, fo, coriolis, relax))
     return y
 
 
@@ -310,7 +317,7 @@ def theta_after_holding(xi: float, duration_s: float, model: Model, state: State
     st = initial_state(model, (1,), xi=0.0) if state is None else state
     y = _pack(st, model, 1)[0]
     n = max(1, math.ceil(duration_s / sc.substep_s - 1e-9))
-    y = _hold_xi_kernel(y, float(xi), n, duration_s / n, METHODS[sc.integrator], model.finger, model.force,
+    y = _hold_xi_kernel(y, float(xi), n, duration_s / n, Integrator[sc.integrator], model.finger, model.force,
                         sc.coriolis, model.relax)
     if not np.all(np.isfinite(y)):
         raise FloatingPointError("non-finite finger state while holding xi")
@@ -322,11 +329,11 @@ def initial_state(model: Model, batch_shape=(), T_K=None, xi=None) -> State:
 
     Without ``xi``, the wire is taken as heated up to T from cold: xi on the heating curve.
     """
-    T_amb = model.thermal.T_amb if model.thermal.T_amb.shape[0] > 1 else model.thermal.T_amb[0]
+    T_amb = model.thermal.T_amb_K if model.thermal.T_amb_K.shape[0] > 1 else model.thermal.T_amb_K[0]
     T = np.array(np.broadcast_to(T_amb if T_K is None else T_K, batch_shape), dtype=float)
     if xi is None:
         kin = model.kinetics
-        As, Af = (kin.As, kin.Af) if kin.As.shape[0] > 1 else (kin.As[0], kin.Af[0])
+        As, Af = (kin.As_K, kin.Af_K) if kin.As_K.shape[0] > 1 else (kin.As_K[0], kin.Af_K[0])
         xi = kn.cosine_curve(T, As, Af)
     xi = np.array(np.broadcast_to(np.asarray(xi, dtype=float), batch_shape), dtype=float)
     theta = equilibrium_theta(xi, model)

@@ -8,6 +8,7 @@ import pytest
 from sma_grip_env.bench import speed
 
 
+@pytest.mark.slow
 def test_speed_rows_and_table(monkeypatch):
     monkeypatch.setattr(speed, "THREADED_MIN_ENVS", 4)
     monkeypatch.setattr(speed, "usable_cpus", lambda: 2)

@@ -97,6 +97,7 @@ def test_simulate_profile(tmp_path):
     assert current[0.6] == 0.0 and current[1.0] == 0.0
 
 
+@pytest.mark.slow
 def test_simulate_reference_short(tmp_path):
     out = tmp_path / "ref.csv"
     assert main(sim_args(out, "--current", "2", "--on-time", "0.1", "--reference", duration="0.2")) == 0
@@ -335,6 +336,7 @@ def run(argv: list[str]) -> subprocess.CompletedProcess:
 
 
 @pytest.mark.parametrize("launcher", ["console-script", "module"])
+@pytest.mark.slow
 def test_subprocess_user_error_has_no_traceback(launcher, tmp_path):
     if launcher == "console-script":
         exe = _console_script()

@@ -260,12 +260,12 @@ def test_array_forms_are_the_law_the_env_runs(preset):
     xi = np.array([0.0, 0.3, 0.77, 1.0])
     F_env = S.tendon_force(delta, xi, model)[0]
     if preset == "thesis":
-        F = thesis_force_N(delta, xi, fo.k, fo.delta_max)
+        F = thesis_force_N(delta, xi, fo.k_N_m, fo.delta_max_m)
     else:
-        F = two_state_force_N(delta, xi, fo.k, S.tendon_force(delta, 0.0, model)[0])
+        F = two_state_force_N(delta, xi, fo.k_N_m, S.tendon_force(delta, 0.0, model)[0])
     assert F.shape == (61, 4)
     np.testing.assert_array_equal(F, F_env)
-    assert np.max(F_env[:, -1]) == pytest.approx(fo.k * 0.12, rel=1e-12)  # xi = 1: the line k delta
+    assert np.max(F_env[:, -1]) == pytest.approx(fo.k_N_m * 0.12, rel=1e-12)  # xi = 1: the line k delta
 
 
 def test_doubled_back_coil():

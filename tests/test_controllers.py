@@ -120,6 +120,7 @@ def test_pwm_duty_average():
 # --------------------------------------------------------------------------- the cycle
 
 @pytest.mark.parametrize("name", BASELINES)
+@pytest.mark.slow
 def test_every_controller_completes_a_cycle_on_default(default_runs, name):
     ep = default_runs[name].episodes[0]
     assert len(ep.cycles) >= 1
@@ -127,6 +128,7 @@ def test_every_controller_completes_a_cycle_on_default(default_runs, name):
     assert c["cycle_time_s"] > c["close_latency_s"] > 0 and c["open_latency_s"] > 0
 
 
+@pytest.mark.slow
 def test_optimal_is_never_slower_and_never_overheats(default_runs):
     opt = default_runs["optimal"].episodes[0]
     T_max_C = default_runs["optimal"].task.T_max_K - 273.15
@@ -147,6 +149,7 @@ def test_optimal_is_never_slower_and_never_overheats(default_runs):
     assert compared >= 3
 
 
+@pytest.mark.slow
 def test_optimal_replays_its_plan_exactly(default_runs):
     run = default_runs["optimal"]
     plans = run.extra["plans"]
@@ -158,6 +161,71 @@ def test_optimal_replays_its_plan_exactly(default_runs):
     assert run.extra["cycle_time_bound_s_mean"] == pytest.approx(np.mean([p.cycle_time_s for p in plans]))
 
 
+# the old schedule family's bound on the default env (no pre-heat, the 24-point t_on grid and its
+# zoom; `sma-grip evaluate --controller optimal --episodes 1 --seed 0` at ff2bb83): 20.64, 19.92, 19.94 s
+OLD_FAMILY_BOUND_S = 20.1667
+
+
+def test_optimal_preheat_widens_the_family(default_runs):
+    """The widened family (the knife-edge bisection; the pre-heat at the end of the opening only
+    with ``preheat=True``, never chosen on the default env) is better than the old one on the
+    default env; the last cycle has no next cycle to pre-heat for; where a pre-heat is used it
+    lies in the opening."""
+    run = default_runs["optimal"]
+    plans = run.extra["plans"][:3]
+    bound = run.extra["cycle_time_bound_s_mean"]
+    # the knife-edge bisection alone gains a step in cycles 1 and 2 (20.62, 19.90, 19.94 s: 20.1533 s)
+    assert bound <= OLD_FAMILY_BOUND_S - 0.01
+    assert plans[2].pre_s == 0.0 and np.isnan(plans[2].pre_start_s)
+    if any(p.pre_s > 0 for p in plans[:2]):
+        assert bound < OLD_FAMILY_BOUND_S - 0.005
+    for p in plans:
+        if p.pre_s > 0:
+            # the pre-heat lies in the opening: current after the release command only there
+            k0 = int(round((p.close_latency_s + 1.0) / 0.02))      # first step after the release (t_hold 1 s)
+            k_pre = int(np.floor(p.pre_start_s / 0.02 + 1e-9))
+            assert np.all(p.currents_A[k0:k0 + k_pre] == 0.0) and np.max(p.currents_A[k0:]) > 0.0
+            assert p.next_cycle_s < np.inf
+
+
+@pytest.mark.slow
+def test_optimal_with_release_interlock_plans_no_preheat():
+    """With release_interlock the env cuts the current while releasing: no plan uses a pre-heat
+    (that MDP's bound is the family without it), and the replay is still exact."""
+    kw = ev.env_kwargs_for("default", n_cycles=2, max_episode_s=60.0, release_interlock=True)
+    c = OptimalController()
+    r = ev.run_episodes(c, episodes=1, seed=0, env_kwargs=kw, record_trace=False)
+    assert len(c.plans) == 2 and all(p.feasible and p.pre_s == 0.0 for p in c.plans)
+    measured = [x["cycle_time_s"] for x in r.episodes[0].cycles]
+    assert np.allclose(measured, [p.cycle_time_s for p in c.plans], atol=1e-9)
+    # no current after the release command in any plan
+    for p in c.plans:
+        k0 = int(round((p.close_latency_s + 1.0) / 0.02))
+        assert np.all(p.currents_A[k0:] == 0.0)
+
+
+def test_rollout_preheat_puts_current_only_in_its_window():
+    """rollout(pre_start_s, pre_s): I_max in the pre-heat window after the release command (the
+    partial steps at its ends with the Joule heat of their fraction), zero elsewhere while releasing."""
+    from sma_grip_env.controllers.optimal import rollout
+    from sma_grip_env import system as S
+
+    env = SMAGripEnv(n_cycles=1)
+    env.reset(seed=0)
+    state = S.State(*(np.array(a[:1], dtype=float) for a in env.state))
+    r = rollout(env.task, state, [1.11], np.nan, pre_start_s=[2.01], pre_s=[0.1], record=True, horizon_s=30.0, prune=False)
+    assert r.feasible[0]
+    cur = r.currents_A[0]
+    k0 = int(round((r.close_latency_s[0] + 1.0) / 0.02))     # first step of the opening
+    op = cur[k0:]
+    on = np.nonzero(op > 0)[0]
+    assert on[0] == 100 and on[-1] == 105                    # 2.01 s .. 2.11 s after the release
+    assert op[100] == pytest.approx(2.5 * np.sqrt(0.5)) and op[105] == pytest.approx(2.5 * np.sqrt(0.5))
+    assert op[101:105] == pytest.approx(np.full(4, 2.5))
+    assert np.isfinite(r.end_state.T_K[0]) and r.end_state.T_K[0] > 273.15
+
+
+@pytest.mark.slow
 def test_optimal_is_never_slower_on_randomized_episodes():
     kw = ev.env_kwargs_for("default", randomize=True, n_cycles=1)
     runs = {n: ev.run_episodes(make_controller(n), episodes=2, seed=11, env_kwargs=kw)
@@ -186,6 +254,7 @@ def test_thermostat_never_exceeds_T_max(preset, randomize, name):
     assert run.episodes[0].cycles, "the thermostat should complete cycles"
 
 
+@pytest.mark.slow
 def test_single_env_and_vector_env_agree():
     """A controller gives the same cycles on SMAGripEnv (gym.make) as in the vector env."""
     kw = ev.env_kwargs_for("default", randomize=True, n_cycles=1)
@@ -206,6 +275,7 @@ def test_single_env_and_vector_env_agree():
                 [round(x["cycle_time_s"], 9) for x in run.episodes[j].cycles], (name, j)
 
 
+@pytest.mark.slow
 def test_optimal_with_a_bare_task_reconstructs_the_state():
     """Given only the Task (no simulator access) the plan starts from the observed state."""
     env = SMAGripEnv(n_cycles=1)
@@ -219,6 +289,7 @@ def test_optimal_with_a_bare_task_reconstructs_the_state():
     assert c.plans and c.plans[0].feasible
 
 
+@pytest.mark.slow
 def test_optimal_pulse_margin_for_demonstrations():
     """OptimalController(t_on_margin_s=...): the same optimum with a longer full-current pulse
     (a behaviour-cloning demonstration off the knife edge); it still closes, costs cycle time,

@@ -139,7 +139,10 @@ def test_docstring_observation_tables_are_generated_from_the_layout():
 def test_release_interlock_is_the_plain_env_with_the_current_off_while_releasing():
     """With ``release_interlock`` the action is ignored while the finger opens: a relay that asks
     for full current while releasing (which would keep the finger shut) runs the episode of the
-    plain env with "off" in those steps; the optimal controller's schedule is zero there anyway."""
+    plain env with "off" in those steps. The optimal controller's schedule is zero there only
+    where its pre-heat search (plain env) chooses none: measured on the default env, none in any
+    of the 3 cycles (bound 20.153 s, the same as the interlocked env's); on randomized episodes
+    it is chosen (seed 0: I_max for 20.1 ms at the end of cycle 2's opening; docs/controllers.md)."""
     env = SMAGripEnv(release_interlock=True, **FAST)
     ref = SMAGripEnv(**FAST)
     o, _ = env.reset(seed=0)

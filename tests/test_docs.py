@@ -17,7 +17,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 MARK = "<!-- tested by tests/test_docs.py -->"
 FENCE = re.compile(r"^```(\w+)\n(.*?)^```", re.S | re.M)
-SLOW: set[str] = set()   # sections whose snippets take > ~20 s (the zoo's: ~14 s on 2 cores)
+SLOW = {"ecosystem.md", "README.md: The shipped policy"}   # snippets of 5-12 s each (the zoo's, SB3, TorchRL, RecordVideo)
 
 
 def blocks(path: Path, marked_only: bool) -> list[tuple[str, str, str]]:

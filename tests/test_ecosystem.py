@@ -58,6 +58,7 @@ def _torchrl_rollout_matches_gymnasium(td, env_kwargs, seed):
         assert bool(td["next", "terminated"][k]) == te and bool(td["next", "truncated"][k]) == tr
 
 
+@pytest.mark.slow
 def test_torchrl_gymenv_by_id_passes_check_env_specs_and_reads_cost():
     import torch
     from torchrl.data import Unbounded

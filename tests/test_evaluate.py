@@ -90,6 +90,7 @@ def test_same_episodes_for_every_controller():
     assert len({round(ep.cycles[0]["cycle_time_s"], 6) for ep in a.episodes}) > 1  # randomized: they differ
 
 
+@pytest.mark.slow
 def test_plots_and_traces(tmp_path, capsys):
     code = main(["evaluate", "--controller", "pwm,thermostat", *FAST, "--plots", str(tmp_path / "cmp")])
     assert code == 0

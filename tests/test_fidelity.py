@@ -28,12 +28,12 @@ def test_rigid_tendon_is_the_coil_law_exactly():
     """k_t = inf: tendon_1 is F_coil(delta0 - Delta) bit for bit (the thesis preset's law)."""
     for params in (THESIS.params, _with_force(DEFAULT, k_t_N_m=math.inf)):
         m = S.build_model(params, "full")
-        assert m.force.c_t == 0.0
+        assert m.force.tendon_compliance_m_N == 0.0
         for exc in np.linspace(-0.005, 0.06, 27):
             for xi in (0.0, 0.3, 1.0):
                 F, dFdx, dFdxi, d = S.tendon_1(exc, xi, m.force)
-                F0, dd, dx = S.tendon_force_1(m.force.delta0 - exc, xi, m.force)
-                assert (F, dFdx, dFdxi, d) == (F0, -dd, dx, m.force.delta0 - exc)
+                F0, dd, dx = S.tendon_force_1(m.force.delta0_m - exc, xi, m.force)
+                assert (F, dFdx, dFdxi, d) == (F0, -dd, dx, m.force.delta0_m - exc)
 
 
 @pytest.mark.parametrize("k_t", [50.0, 70.0, 500.0, 2000.0, 5e4])
@@ -47,7 +47,7 @@ def test_compliant_tendon_solves_the_series_springs(k_t):
     for exc in np.linspace(-0.01, 0.09, 101):
         for xi in (0.0, 0.2, 0.7, 1.0):
             F, _, _, d = S.tendon_1(exc, xi, fo)
-            u = fo.delta0 - exc
+            u = fo.delta0_m - exc
             g = lambda dl: dl + S.tendon_force_1(dl, xi, fo)[0] / k_t - u  # noqa: E731
             F_u = S.tendon_force_1(u, xi, fo)[0]
             if F_u <= 0.0:  # slack: no force, no stretch
@@ -72,7 +72,7 @@ def test_compliant_tendon_derivatives_match_finite_differences():
             assert dFdx == pytest.approx(fd_x, rel=1e-4, abs=1e-6)
             assert dFdxi == pytest.approx(fd_xi, rel=1e-4, abs=1e-6)
             # softer than the coil alone: k_s k_t / (k_s + k_t)
-            k_s = S.tendon_force_1(fo.delta0 - exc - F / 2000.0, xi, fo)[1]
+            k_s = S.tendon_force_1(fo.delta0_m - exc - F / 2000.0, xi, fo)[1]
             assert -dFdx == pytest.approx(k_s * 2000.0 / (k_s + 2000.0), rel=1e-12)
 
 
@@ -80,13 +80,13 @@ def test_compliance_is_in_the_static_equilibrium():
     """The equilibrium solver uses the compliant law: at its answer the joint torques balance
     r F with F from the series-spring solve (and a rigid tendon would pull further)."""
     m = S.build_model(DEFAULT.params, "full")
-    assert m.force.c_t > 0
+    assert m.force.tendon_compliance_m_N > 0
     th = S.equilibrium_theta(0.0, m)
     exc = float(fg.tendon_excursion(th, m.finger))
     F = S.tendon_1(exc, 0.0, m.force)[0]
     q = fg.q_from_theta(th)
-    grav = np.array([sum(m.finger.grav[j] * math.cos(q[j]) for j in range(i, 3)) for i in range(3)])
-    res = m.finger.K * th + grav + fg.contact_torque(th, m.finger) - m.finger.r * F
+    grav = np.array([sum(m.finger.grav_Nm[j] * math.cos(q[j]) for j in range(i, 3)) for i in range(3)])
+    res = m.finger.K_Nm_per_rad * th + grav + fg.contact_torque(th, m.finger) - m.finger.r_m * F
     assert np.max(np.abs(res)) < 1e-10
     rigid = S.build_model(_with_force(DEFAULT, k_t_N_m=math.inf), "full")
     assert float(fg.tendon_excursion(S.equilibrium_theta(0.0, rigid), m.finger)) > exc + 1e-4
@@ -101,7 +101,7 @@ def test_contact_angles_are_section_2_3_step_4():
 
 def test_contact_torque_is_c1_and_the_gradient_of_its_energy():
     fm = S.build_model(DEFAULT.params, "full").finger
-    tc, w, k = fm.theta_c[1], fm.w_c, fm.k_c
+    tc, w, k = fm.contact_angle_rad[1], fm.contact_smoothing_rad, fm.contact_stiffness_Nm_per_rad
     assert fg.contact_torque_1(tc - 1e-3, tc, k, w) == (0.0, 0.0)
     for p in (1e-9, w - 1e-12, w, w + 1e-12):  # force and slope continuous at the onset and at w
         a, b = fg.contact_torque_1(tc + p, tc, k, w)
@@ -120,14 +120,15 @@ def _undamped_contact_model():
     return fg.build_finger_model(fp)
 
 
+@pytest.mark.slow
 def test_energy_conserved_through_contact():
     """The running finger_rhs, undamped (alpha = beta = 0, so no contact damping either) and
     without tendon force, thrown into the stops: kinetic + elastic + contact energy is
     conserved (the stop is a potential, so it cannot add energy), and the joints bounce off
     their contact angles instead of passing through."""
     fm = _undamped_contact_model()
-    fo = S.build_model(THESIS.params, "full").force._replace(delta0=0.0)  # thesis law, xi = 0: F = 0
-    th0 = fm.theta_c - np.radians(3.0)
+    fo = S.build_model(THESIS.params, "full").force._replace(delta0_m=0.0)  # thesis law, xi = 0: F = 0
+    th0 = fm.contact_angle_rad - np.radians(3.0)
     y0 = np.concatenate([fg.q_from_theta(th0), [4.0, 8.0, 12.0]])  # rad/s, toward the stops
 
     def rhs(t, y):
@@ -139,10 +140,11 @@ def test_energy_conserved_through_contact():
     E = fg.kinetic_energy(q, qd, fm) + fg.potential_energy(q, fm)
     assert np.max(np.abs(E - E[0])) / E[0] < 1e-6
     theta = fg.theta_from_q(q)
-    assert np.max(theta - fm.theta_c) > fm.w_c       # the stops were hit ...
-    assert np.max(theta - fm.theta_c) < np.radians(15.0)  # ... and held (no pass-through)
+    assert np.max(theta - fm.contact_angle_rad) > fm.contact_smoothing_rad  # the stops were hit ...
+    assert np.max(theta - fm.contact_angle_rad) < np.radians(15.0)  # ... and held (no pass-through)
 
 
+@pytest.mark.slow
 def test_static_equilibrium_stops_at_contact():
     """Under a tendon force far above the design's (40 N vs 13 N), the flexures alone would bend
     past the contact angles; with contact each joint stays within the stop's penetration
@@ -151,16 +153,16 @@ def test_static_equilibrium_stops_at_contact():
     free = fg.build_finger_model(dataclasses.replace(DEFAULT.params.finger, contact_stiffness_Nm_per_rad=0.0))
     th_free = fg.static_equilibrium_under_force(40.0, free)
     th = fg.static_equilibrium_under_force(40.0, fm)
-    assert np.any(th_free > fm.theta_c + np.radians(10))
-    bound = 40.0 * np.max(fm.r) / fm.k_c + fm.w_c / 2
-    assert np.all(th <= fm.theta_c + bound + 1e-12)
+    assert np.any(th_free > fm.contact_angle_rad + np.radians(10))
+    bound = 40.0 * np.max(fm.r_m) / fm.contact_stiffness_Nm_per_rad + fm.contact_smoothing_rad / 2
+    assert np.all(th <= fm.contact_angle_rad + bound + 1e-12)
 
 
 def test_contact_free_presets_unchanged():
     """thesis: no contact (chapter 4 models none), no compliance, no stress shift."""
     m = S.build_model(THESIS.params, "full")
-    assert m.finger.k_c == 0.0 and m.force.c_t == 0.0
-    assert float(m.kinetics.dTM_dF[0]) == 0.0 and float(m.kinetics.dTA_dF[0]) == 0.0
+    assert m.finger.contact_stiffness_Nm_per_rad == 0.0 and m.force.tendon_compliance_m_N == 0.0
+    assert float(m.kinetics.stress_shift_M_K_per_N[0]) == 0.0 and float(m.kinetics.stress_shift_A_K_per_N[0]) == 0.0
 
 
 # ---------------------------------------------------------------- stress shift (§3.2)
@@ -173,8 +175,8 @@ def test_stress_shift_per_newton_is_the_coil_shear_stress():
     c = DEFAULT.params.coil
     tau_per_N = 8 * 0.5 * c.D_m / (math.pi * c.d_m**3)
     k = thermal.kinetics_k(kin, coil=c)
-    assert float(k.dTM_dF[0]) == pytest.approx(0.1e-6 * tau_per_N, rel=1e-14)
-    assert float(k.dTA_dF[0]) == pytest.approx(0.05e-6 * tau_per_N, rel=1e-14)
+    assert float(k.stress_shift_M_K_per_N[0]) == pytest.approx(0.1e-6 * tau_per_N, rel=1e-14)
+    assert float(k.stress_shift_A_K_per_N[0]) == pytest.approx(0.05e-6 * tau_per_N, rel=1e-14)
     # the shifted cooling curve never rises above the heating curve
     As, Af, Ms, Mf = thermal.shifted_1(k, 0, 0.0, 40.0)
     assert Ms <= Af and Mf <= As
@@ -236,7 +238,7 @@ def test_kernel_applies_the_stress_shift():
         m = S.build_model(pre.params, "full")
         probe = S.initial_state(m, T_K=400.0, xi=1.0)
         F = float(S.observe(probe, m)["force_N"])
-        kM = float(S.build_model(DEFAULT.params).kinetics.dTM_dF[0])
+        kM = float(S.build_model(DEFAULT.params).kinetics.stress_shift_M_K_per_N[0])
         assert kM * F > 5.0  # the shift under this load, K
         st = S.initial_state(m, T_K=pre.params.kinetics.Ms_K + 0.5 * kM * F, xi=1.0)
         new = S.step(st, 0.0, 0.02, m)

@@ -102,13 +102,13 @@ RNG_Q = [np.radians([40.0, 95.0, 160.0]), np.radians([-20.0, 30.0, 10.0]), np.ra
 def test_model_arrays_match_spec_numbers():
     """l_i, joint-1 offset, K_i (eq. 2.46-2.47), r_i (eq. 4.50) from the Table 2.1/2.2 numbers."""
     fm = fg.build_finger_model(THESIS.params.finger)
-    np.testing.assert_allclose(fm.l, L_PRBM, rtol=1e-12)
-    assert fm.x1 == pytest.approx(X1, rel=1e-12)
-    np.testing.assert_allclose(fm.K, K_J, rtol=1e-12)
-    np.testing.assert_allclose(fm.r, R_ARM, rtol=1e-12)
+    np.testing.assert_allclose(fm.l_m, L_PRBM, rtol=1e-12)
+    assert fm.joint1_x_m == pytest.approx(X1, rel=1e-12)
+    np.testing.assert_allclose(fm.K_Nm_per_rad, K_J, rtol=1e-12)
+    np.testing.assert_allclose(fm.r_m, R_ARM, rtol=1e-12)
     # eq. 4.28 written out
     k1, k2, k3 = K_J
-    np.testing.assert_allclose(fm.K_abs, [[k1 + k2, -k2, 0], [-k2, k2 + k3, -k3], [0, -k3, k3]], rtol=1e-12)
+    np.testing.assert_allclose(fm.K_abs_Nm_per_rad, [[k1 + k2, -k2, 0], [-k2, k2 + k3, -k3], [0, -k3, k3]], rtol=1e-12)
 
 
 def test_rayleigh_damping_held_at_q0():
@@ -117,7 +117,7 @@ def test_rayleigh_damping_held_at_q0():
     fm = fg.build_finger_model(THESIS.params.finger)
     k1, k2, k3 = K_J
     K_abs = np.array([[k1 + k2, -k2, 0], [-k2, k2 + k3, -k3], [0, -k3, k3]])
-    np.testing.assert_allclose(fm.B, 396.49 * mass_matrix_fd(np.zeros(3)) + 1.893e-3 * K_abs, rtol=1e-7)
+    np.testing.assert_allclose(fm.B_Nms_per_rad, 396.49 * mass_matrix_fd(np.zeros(3)) + 1.893e-3 * K_abs, rtol=1e-7)
 
 
 @pytest.mark.parametrize("q", RNG_Q)
@@ -175,8 +175,8 @@ def test_tendon_generalized_force():
     Q = fg.tendon_generalized_force(F, fm)
     np.testing.assert_allclose(Q, [0.0, 0.0, F * R_ARM[0]], atol=1e-15)
     # generic: Q_j = d(F Delta)/dq_j with Delta(q) = sum r_i theta_i(q)
-    fm2 = fm._replace(r=np.array([0.007, 0.008, 0.0065]))
-    ex = lambda q: F * np.sum(fm2.r * np.diff(q, prepend=0.0))
+    fm2 = fm._replace(r_m=np.array([0.007, 0.008, 0.0065]))
+    ex = lambda q: F * np.sum(fm2.r_m * np.diff(q, prepend=0.0))
     np.testing.assert_allclose(fg.tendon_generalized_force(F, fm2), grad_fd(ex, RNG_Q[0]), rtol=1e-8)
 
 
@@ -207,7 +207,7 @@ def _rhs_chain(t, y, fm, mode, l, m):
             -qd[0] ** 2 * l[0] * l[2] * s31 * m[2] / 2 - qd[1] ** 2 * l[1] * l[2] * s32 * m[2] / 2])
     else:
         c = fg.coriolis_1(q, qd, fm) * (0.5 if mode == 1 else 1.0)
-    f = -(fm.K_abs @ q) - c - fg.gravity_1(q, fm)
+    f = -(fm.K_abs_Nm_per_rad @ q) - c - fg.gravity_1(q, fm)
     out = np.empty(6)
     out[0:3] = qd
     out[3:6] = np.linalg.solve(fg.mass_matrix_1(q, fm), f)
@@ -256,12 +256,13 @@ def test_running_ode_is_the_tested_lagrangian(preset):
         y = np.concatenate([q, qd])
         a = S.finger_rhs(0.0, y, xi, xi, 0.0, 1.0, fm, model.force, True, False)[3:6]
         F = S.tendon(fg.tendon_excursion(fg.theta_from_q(q), fm), xi, model)[0]
-        rhs = (fg.tendon_generalized_force(F, fm) - fm.K_abs @ q - fm.B @ qd - fg.coriolis(q, qd, fm)
-               - fg.gravity_torque(q, fm))
+        rhs = (fg.tendon_generalized_force(F, fm) - fm.K_abs_Nm_per_rad @ q - fm.B_Nms_per_rad @ qd
+               - fg.coriolis(q, qd, fm) - fg.gravity_torque(q, fm))
         np.testing.assert_allclose(a, np.linalg.solve(fg.mass_matrix(q, fm), rhs), rtol=1e-10, atol=1e-9)
         assert np.max(np.abs(fg.coriolis(q, qd, fm))) > 1e-4  # the velocity terms are in play
 
 
+@pytest.mark.slow
 def test_energy_conserved_undamped_unforced_chain():
     """docs/model.md §2.6: the undamped (alpha = beta = 0), unforced chain with gravity conserves
     kinetic + potential energy. Large deflection (40, 50, 30) deg, fast initial velocities,
@@ -369,7 +370,7 @@ def test_static_equilibrium_constant_force_no_gravity(F):
     F = k delta0 / (1 + k sum r^2/K) = F (1 - 2.5e-9)."""
     model = S.build_model(THESIS.params, S.Scene("nograv", gravity=False))
     k = 1e-6
-    model = model._replace(force=model.force._replace(model=0, k=k, delta0=F / k, delta_max=F / k))
+    model = model._replace(force=model.force._replace(model=S.td.ForceLaw.thesis, k_N_m=k, delta0_m=F / k, delta_max_m=F / k))
     th = S.equilibrium_theta(np.array(1.0), model)
     np.testing.assert_allclose(th, F * R_ARM / K_J, rtol=1e-8)
     F_exact = k * (F / k) / (1 + k * np.sum(R_ARM**2 / K_J))
@@ -436,10 +437,14 @@ def test_tuple_form_of_the_finger_model_holds_the_same_numbers(preset):
     converted from the array form): both must equal the array model field by field."""
     from sma_grip_env.params.presets import load_preset
 
+    from sma_grip_env.envs import kernel as K
+    from sma_grip_env.envs.task import compile_task, TaskConfig
+
     fm = S.build_model(load_preset(preset).params).finger
-    flat = fg.flatten(fm)
-    assert flat.size == sum(n for _, n in fg.FLAT_FIELDS)
-    for tup in (fg.scalar_model(fm), fg.scalar_model_from_flat(np.concatenate([[7.0], flat]), 1)):
+    flat = fg.FLAT.pack(fm)
+    assert flat.size == 3 * 7 + 9 * 3 + 6   # seven 3-vectors, three 3x3 matrices, six scalars
+    from_env = K._shared_params(K.pack_shared(compile_task(TaskConfig(preset=preset))))[0]
+    for tup in (fg.scalar_model(fm), fg.FLAT.unpack(flat)[0], from_env):
         for name in fm._fields:
             np.testing.assert_array_equal(np.asarray(getattr(tup, name)), np.asarray(getattr(fm, name)), err_msg=name)
     # and the equations give the same numbers on either form

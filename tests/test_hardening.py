@@ -59,7 +59,7 @@ def test_thermal_split_never_triggers_on_nominal_steps():
     p = DEFAULT.params
     k = thermal.thermal_k(p.coil, p.thermal)
     G = thermal.conductance_W_K(np.linspace(p.thermal.T_amb_K, 500.0, 50), p.coil, p.thermal)
-    assert np.max(0.5 * 5e-3 * G) < 1e-2 * k.mc[0]   # far from h G = 2 m c
+    assert np.max(0.5 * 5e-3 * G) < 1e-2 * k.heat_capacity_J_K[0]   # far from h G = 2 m c
 
 
 def test_current_beyond_the_limit_is_refused():
@@ -183,7 +183,7 @@ def test_no_static_equilibrium_message():
     # with the contact stops (docs/model.md §2.10) the same soft finger rests on them instead
     m = S.build_model(override(DEFAULT, {"finger": {"E_Pa": 1e6}}).params)
     theta = S.equilibrium_theta(1.0, m)
-    assert np.all(theta > m.finger.theta_c) and np.all(theta < m.finger.theta_c + np.radians(10))
+    assert np.all(theta > m.finger.contact_angle_rad) and np.all(theta < m.finger.contact_angle_rad + np.radians(10))
 
 
 # ------------------------------------------------------------------ 7. one time limit
@@ -228,6 +228,7 @@ def test_cli_failures_are_one_line_and_leave_nothing(tmp_path, argv):
     assert list(tmp_path.iterdir()) == []   # nothing written, nothing half-written
 
 
+@pytest.mark.slow
 def test_simulate_writes_nothing_under_a_file_size_limit(tmp_path):
     code = ("import resource, sys; resource.setrlimit(resource.RLIMIT_FSIZE, (20000, 20000)); "
             "from sma_grip_env.cli import main; sys.exit(main(sys.argv[1:]))")

@@ -83,6 +83,7 @@ A_OSC = np.array([[0.0, 1.0], [-25.0, -2.0]])  # omega = 5 rad/s, zeta = 0.2
 
 
 @pytest.mark.parametrize("name, order", [("ros2", 2), ("implicit_euler", 1), ("rk4", 4), ("euler", 1)])
+@pytest.mark.slow
 def test_order_scalar_non_autonomous(name, order):
     """Non-autonomous scalar problem over [0, 2], h = 2/160 ... 2/1280 (h lam = 0.04 ... 0.005;
     ROS2 and implicit Euler are still visibly pre-asymptotic at h lam ~ 0.3): observed order
@@ -117,6 +118,7 @@ def test_ros2_dfdt_term_is_used_and_helps():
 @pytest.mark.parametrize("name, order, ns", [("ros2", 2, (320, 640, 1280, 2560)),
                                              ("implicit_euler", 1, (320, 640, 1280, 2560)),
                                              ("rk4", 4, (80, 160, 320, 640))])
+@pytest.mark.slow
 def test_order_vector_oscillator(name, order, ns):
     """Damped oscillator over [0, 2]: the same orders on a 2-state system."""
     y0, t_end = np.array([1.0, 0.0]), 2.0

@@ -94,3 +94,17 @@ def test_env_installs_and_runs_in_a_minimal_venv(tmp_path):
                          cwd=tmp_path, env=env, timeout=600)
     assert out.returncode == 0, out.stderr[-2000:]
     assert out.stdout.strip() == "ok"
+
+
+def test_ci_runs_the_slow_tests_too():
+    """``pytest -m "not slow"`` is the inner loop (issue 15 item 6); CI (``.ci/run`` ->
+    ``scripts/test.sh``) runs the whole suite, the tests marked slow included, and the
+    marker is registered (an unregistered one would only warn)."""
+    ci = (ROOT / ".ci" / "run").read_text()
+    assert "scripts/test.sh" in ci and "-m" not in ci.split("scripts/test.sh", 1)[1].split("\n", 1)[0]
+    test_sh = (ROOT / "scripts" / "test.sh").read_text()
+    run = [ln for ln in test_sh.splitlines() if "-m pytest" in ln]
+    assert len(run) == 1 and run[0].rstrip().endswith('"$@"') and "not slow" not in test_sh and " -m " not in \
+        run[0].split("-m pytest", 1)[1]
+    markers = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["pytest"]["ini_options"]["markers"]
+    assert any(m.startswith("slow:") for m in markers)

@@ -201,6 +201,7 @@ def env_kwargs(draw):
 @settings(max_examples=200, **SETTINGS)
 @given(kw=env_kwargs(), preset=st.sampled_from(["default", "thesis"]), seed=st.integers(0, 2**16),
        mode=st.sampled_from(["random", "bang_bang", "full", "out_of_box"]))
+@pytest.mark.slow
 def test_env_kwargs_refused_by_name_or_run_physically(kw, preset, seed, mode):
     try:
         env = SMAGripEnv(preset=preset, **kw)
@@ -236,6 +237,7 @@ def yaml_overrides(draw):
 @settings(max_examples=150, **SETTINGS)
 @given(ov=yaml_overrides(), base=st.sampled_from(["default", "thesis"]), seed=st.integers(0, 2**16),
        mode=st.sampled_from(["random", "bang_bang", "full"]), I_max=st.sampled_from([2.5, 10.0, L.CURRENT_LIMIT_A]))
+@pytest.mark.slow
 def test_yaml_overrides_refused_by_name_or_run_physically(ov, base, seed, mode, I_max):
     keys = [f"{b}.{f}" for b, fs in ov.items() for f in fs]
     with tempfile.TemporaryDirectory() as d:
@@ -268,6 +270,7 @@ def randomization(draw):
 @settings(max_examples=60, **SETTINGS)
 @given(rnd=randomization(), preset=st.sampled_from(["default", "thesis"]), seed=st.integers(0, 2**16),
        mode=st.sampled_from(["random", "bang_bang"]))
+@pytest.mark.slow
 def test_randomization_refused_by_name_or_every_draw_runs_physically(rnd, preset, seed, mode):
     try:
         env = SMAGripEnv(preset=preset, randomization=rnd, max_episode_s=10.0)
@@ -282,6 +285,7 @@ def test_randomization_refused_by_name_or_every_draw_runs_physically(rnd, preset
 @given(preset=st.sampled_from(["default", "thesis"]), scene=st.sampled_from(["full", "fast", "quasistatic"]),
        I_max=st.floats(0.1, L.CURRENT_LIMIT_A), dt=st.sampled_from([1e-3, 0.02, 0.05]), seed=st.integers(0, 2**16),
        mode=st.sampled_from(["random", "bang_bang", "full", "pwm", "out_of_box"]))
+@pytest.mark.slow
 def test_action_sequences_run_physically(preset, scene, I_max, dt, seed, mode):
     env = SMAGripEnv(preset=preset, scene=scene, I_max_A=I_max, dt_s=dt, max_episode_s=20.0)
     run_physical(env, actions_for(seed, mode))

@@ -40,6 +40,7 @@ def _json(runs) -> str:
     return json.dumps(ev._json_clean({n: ev.summarize(r) for n, r in runs.items()}), indent=2)
 
 
+@pytest.mark.slow
 def test_cli_json_identical_to_serial(local_ray, tmp_path, capsys):
     """Two baselines, randomized episodes (each its own parameters), one task per episode."""
     args = ["evaluate", "--controller", "thermostat-tuned,pwm-tuned", "--episodes", "4", "--seed", "7", "--randomize",
@@ -70,6 +71,7 @@ def test_chunks():
         [0, 1, 2, 3], [4, 5, 6, 7], [8, 9]]
 
 
+@pytest.mark.slow
 def test_ppo_identical_to_serial(local_ray):
     """A PPO policy (batch-dependent rounding) runs the serial run's batches as tasks."""
     ppo = lambda: make_controller("ppo", policy="runs/ppo-default-rand")  # noqa: E731

@@ -13,6 +13,7 @@ ray = pytest.importorskip("ray")
 pytest.importorskip("ray.rllib")
 
 
+@pytest.mark.slow
 def test_ppo_trains_with_two_env_runners():
     from ray.rllib.utils.metrics import ENV_RUNNER_RESULTS, LEARNER_RESULTS, NUM_ENV_STEPS_SAMPLED_LIFETIME
 

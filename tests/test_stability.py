@@ -51,6 +51,7 @@ def _check(r: ST.StressResult, energy: bool = True) -> None:
 # ------------------------------------------------------------------ adversarial actions
 @pytest.mark.parametrize("action", ["random", "bang_bang", "full"])
 @pytest.mark.parametrize("preset", ["thesis", "default"])
+@pytest.mark.slow
 def test_adversarial_actions_keep_the_invariants(preset, action):
     """16 wires with constant convection 1-1000 W/m^2K (log-spaced), currents up to 10 A, dt 20 ms,
     5 s: every invariant at every step, energy balance closed to 1e-9."""
@@ -122,6 +123,7 @@ def test_control_dt_does_not_change_the_physics_at_equal_substep(preset):
         np.testing.assert_allclose(va, vb, rtol=0, atol=1e-9, err_msg=name)
 
 
+@pytest.mark.slow
 def test_cooling_never_undershoots_ambient():
     """From 600 K at zero current with h = 100-1000 W/m^2K and dt 0.5 s, the wire cools to ambient
     and never below it (trapezoidal enthalpy step, radiation on; closed form on the thesis wire)."""
@@ -165,6 +167,7 @@ def test_step_enthalpy_energy_terms_balance():
 
 # ------------------------------------------------------------------ stiff flexures, explicit limits
 @pytest.mark.parametrize("preset", ["thesis", "default"])
+@pytest.mark.slow
 def test_stiff_flexures_ros2_stable_rk4_diverges(preset):
     """Flexures 100x stiffer (E x 100): the fastest finger mode is ~100x faster (lam ~ -2e5 1/s,
     RK4 limit ~15 us). The default ROS2 at 5 ms stays stable and comes back to rest (for elastic

@@ -84,6 +84,7 @@ def test_objective_penalizes_overheating_and_failure():
     assert sw.objective_s({**ok, "cycle_time_s_mean": None, "success_rate": 0.0}, 120.0) == 120.0 + 1000.0
 
 
+@pytest.mark.slow
 def test_two_trial_sweep_then_resume(tmp_path):
     base = tmp_path / "ppo.yaml"
     base.write_text(yaml.safe_dump(TINY))

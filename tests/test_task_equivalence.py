@@ -189,6 +189,7 @@ def _snapshot(state):
 
 @pytest.mark.parametrize("preset,randomization,n_envs,n_cycles,k_damage",
                          [("default", False, 3, 6, 1800), ("thesis", True, 4, 4, 250)])
+@pytest.mark.slow
 def test_compiled_bookkeeping_matches_numpy_reference(preset, randomization, n_envs, n_cycles, k_damage):
     """Step the vector env; on every step feed the states it visits to the reference and to
     task.advance / observation.observe, and compare with the env's own outputs."""

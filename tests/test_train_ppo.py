@@ -136,6 +136,7 @@ def test_reselection_keeps_the_best_candidate_on_fresh_episodes(tmp_path, monkey
     assert resolved["reselection"]["best"]["timesteps"] == win and resolved["reselection"]["seed"] == 20_000
 
 
+@pytest.mark.slow
 def test_sac_from_the_same_script(tmp_path):
     """algo: SAC in the config trains SAC with its own keys (algo_kwargs) and the same run folder,
     evaluation and env options; a PPO-only warm start is refused for it."""

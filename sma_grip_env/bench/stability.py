@@ -44,7 +44,7 @@ from .. import system as S
 from ..params import Preset, load_preset, override
 from ..params.limits import CURRENT_LIMIT_A, TASK, THERMAL
 from ..physics import thermal
-from ..integrators import step_by_method
+from ..integrators import Integrator, step_by_method
 from ..physics._jit import njit
 from ..cli import _Parser
 from ..outputs import Outputs
@@ -109,7 +109,7 @@ def _enthalpy_substeps(th, kin, T, xi, cur, dt, n_sub):
     returns (T, xi, joule, convected, latent) summed over the sub-steps."""
     B = T.shape[0]
     h = dt / n_sub
-    per_env = th.T_amb.shape[0] > 1
+    per_env = th.T_amb_K.shape[0] > 1
     oT = np.empty(B)
     ox = np.empty(B)
     oJ = np.empty(B)
@@ -135,7 +135,7 @@ def _xi_driven(y0, xi_sched, h, fm, fo, coriolis, relax):
     y = y0.copy()
     for k in range(xi_sched.shape[0]):
         x = xi_sched[k]
-        y = step_by_method(0, S.finger_rhs, S.finger_jac, S.finger_dfdt, k * h, y, h,
+        y = step_by_method(Integrator.ros2, S.finger_rhs, S.finger_jac, S.finger_dfdt, k * h, y, h,
                            (x, x, k * h, h, fm, fo, coriolis, relax))
         th = np.array([y[0], y[1] - y[0], y[2] - y[1]])
         for j in range(3):
@@ -247,16 +247,16 @@ def stress_run(model: S.Model, action: Callable[[int, int], np.ndarray], dt_s: f
     the module docstring at every step. Stops at the first non-finite state."""
     B = n_envs
     th, kin = model.thermal, model.kinetics
-    T_amb = _per_env(th.T_amb, B)
+    T_amb = _per_env(th.T_amb_K, B)
     state = S.initial_state(model, batch_shape=(B,)) if state is None else state
     lo, hi = angle_envelope(model)
     m = math.radians(ANGLE_MARGIN_DEG)
     n_sub = S.n_substeps(dt_s, model)
     linear = model.linear_thermal
-    shifted = bool(np.any(kin.dTM_dF > 0) or np.any(kin.dTA_dF > 0))
-    mc, mL = _per_env(th.mc, B), _per_env(th.mL, B)
-    G = _per_env(th.h_const, B) * _per_env(th.A, B)
-    R = _per_env(th.R_const, B)
+    shifted = bool(np.any(kin.stress_shift_M_K_per_N > 0) or np.any(kin.stress_shift_A_K_per_N > 0))
+    mc, mL = _per_env(th.heat_capacity_J_K, B), _per_env(th.latent_heat_J, B)
+    G = _per_env(th.convection_scale, B) * _per_env(th.h_W_m2K, B) * _per_env(th.surface_area_m2, B)
+    R = _per_env(th.R_ohm, B)
     xi_min, xi_max = math.inf, -math.inf
     Tmin, Tmax = math.inf, -math.inf
     dlo, dhi = math.inf, math.inf

@@ -101,6 +101,14 @@ class EnvHandle:
             return self._task_cache[key]
         return self.base_task
 
+    def cycle_for(self, i: int) -> int | None:
+        """Sub-env i's index of the current cycle (completed cycles), or None for a bare task."""
+        src = self._env if self._env is not None else self._venv
+        book = getattr(src, "book", None)
+        if book is None:
+            return None
+        return int(np.asarray(book.cycle).reshape(-1)[0 if self._env is not None else i])
+
     def state_for(self, i: int):
         from .. import system as S
 
@@ -155,6 +163,17 @@ class Controller:
 
     def settings(self) -> dict[str, Any]:
         return {}
+
+    def n_plans(self) -> int:
+        """How many cycle plans this controller has made since :meth:`reset` (a controller
+        that plans ahead, such as ``optimal``, overrides this and :meth:`plans_since`)."""
+        return 0
+
+    def plans_since(self, k: int) -> list[tuple[int, Any]]:
+        """(sub-env index, plan) of every cycle plan after the first ``k`` since :meth:`reset`,
+        in the order made; a plan has ``cycle_time_s``, its bound (``sma_grip_env.evaluation``
+        keeps the evaluated episodes' plans and reports their bounds). None by default."""
+        return []
 
     def describe(self) -> str:
         s = ", ".join(f"{k}={_fmt(v)}" for k, v in self.settings().items())

@@ -5,9 +5,11 @@ Method (direct optimization over switching times and levels)
 --------------------------------------------------------------
 The cycle time is ``close latency + t_hold + open latency``; ``t_hold`` is fixed by the
 task, the release command comes ``t_hold`` after the finger first reaches the closed
-threshold, and the opening is passive (cooling), so the best current after release is
-zero. What the schedule decides is how fast the finger closes and how hot (and how
-austenitic) the wire is at release. The schedule family (the task's physical limit:
+threshold, and the opening is passive (cooling), so current after release cannot shorten
+this cycle — but the next grip command follows the open crossing at once, and heat put in
+just before it starts the next cycle warmer (the pre-heat, item 6). What the schedule
+decides is how fast the finger closes, how hot (and how austenitic) the wire is at
+release, and how warm the next cycle starts. The schedule family (the task's physical limit:
 heat at full current, hold at the lowest temperature that keeps the finger closed, cut
 the current at release):
 
@@ -26,7 +28,12 @@ the current at release):
    the static equilibrium: the cooling curve Mf -> Ms at the austenite fraction whose
    equilibrium is the hold threshold (:func:`hold_temperature_K`; conservative for the
    hysteretic flexures, whose return branch lies below the equilibrium);
-5. no current from the release command on.
+5. no current from the release command on, but
+6. the pre-heat: ``I_max`` from ``pre_start_s`` after the release command for ``pre_s``
+   (continuous, partial steps with the Joule heat of their fraction), searched only when
+   another cycle follows in the episode and the env lets current through while releasing
+   (not with ``release_interlock``). The wire warms below As, where xi is frozen, while the
+   finger's lag keeps it moving to the open threshold.
 
 Every candidate is simulated with :func:`sma_grip_env.system.step_with_energy` and the
 task's own bookkeeping (:func:`sma_grip_env.envs.task.advance`) at the env's ``dt`` from
@@ -49,8 +56,15 @@ only when the hold constraint limits the cycle (the hold current is used, or the
 comes within 25 % of (closed - hold) of the hold threshold):
 ``scipy.optimize.differential_evolution`` (vectorized, population 32, 30 generations,
 seeded with the stage-1 optimum) over (t_on, level, t_level, T_close, T_hold option). The
-result is the cycle-time lower bound that the controller reports (``plans``,
-``last_plan``; ``cycle_time_bound_s_mean`` in the evaluation).
+Family (a)'s knife edge (the shortest pulse that still closes is the fastest cycle) is then
+bisected below the best ``t_on`` (:data:`N_EDGE` rounds). Pre-heat (opt-in,
+``OptimalController(preheat=True)``: ~2.7x the planning CPU of a nominal episode; the default
+plans the bound of the ``release_interlock`` MDP, which on the default env is also the plain
+env's, docs/controllers.md; ``next_plan`` given: :func:`_search_preheat`): this cycle's time plus the next cycle's planned time from the
+state at the crossing, over leads before the crossing and pulse lengths. The result is the
+cycle-time lower bound that the controller reports (``plans``, ``last_plan``;
+``cycle_time_bound_s_mean`` in the evaluation): the mean over an episode's cycles, each
+measured with the pre-heat that the previous cycle's plan put in.
 
 Receding horizon: every cycle is planned from the state at its own grip command (later
 cycles start warm), so multi-cycle episodes and randomized parameters (read per episode
@@ -88,9 +102,15 @@ T_ON_RANGE = (0.4, 0.25)
 HOLD_MARGINS_K = (-1.0, -0.3, 0.0, 0.5)   # T_hold options around T_hold* (plus "no hold")
 N_ZOOM = 3               # refinement rounds ...
 N_FINE = 11              # ... of this many t_on points, each 5x finer
+N_EDGE = 4               # then rounds of bisection of the knife edge below the best pulse ...
+N_EDGE_POINTS = 8        # ... with this many interior points each (interval / 9 per round)
 HOLD_ACTIVE_FRACTION = 0.25   # stage 2 when the hold margin is below this part of (closed - hold)
 N_THERMOSTAT = 9         # thermostat-like T_hold options on [As, T_max - 1 K] (hysteretic flexures)
 T_LEVEL_SPAN = 3.0       # stage 2: t_level up to this many t_full (+ t_hold)
+PRE_LEADS_STEPS = (1, 2, 3, 5, 8, 12, 16, 20, 25, 30, 40, 50)   # pre-heat: leads before the open crossing (steps)
+PRE_DELAYS_STEPS = (0, 1)      # crossing delays (steps) whose most-heating pre-heat is planned through
+N_PRE_EDGE = 3                 # bisection rounds of the lead at the delay boundary ...
+N_PRE_EDGE_POINTS = 6          # ... with this many interior points
 DE_POP = 32              # differential evolution: population ...
 DE_GENERATIONS = 30      # ... and generations
 
@@ -103,7 +123,8 @@ def _thermal_next_1(th, kin, T, xi, i, h, n_sub, linear, F):
     the tendon force F held over the step (docs/model.md §3.2; the kernel updates F each
     sub-step, so with a shift this is the regulation's estimate, and every candidate is then
     simulated exactly)."""
-    return thermal.substeps_1(th, kin, 0, T, xi, i, h, n_sub, kin.dTA_dF[0] * F, kin.dTM_dF[0] * F, linear)[0]
+    return thermal.substeps_1(th, kin, 0, T, xi, i, h, n_sub, kin.stress_shift_A_K_per_N[0] * F,
+                              kin.stress_shift_M_K_per_N[0] * F, linear)[0]
 
 
 @njit
@@ -148,10 +169,19 @@ class Rollout(NamedTuple):
     hold_failed: np.ndarray       # dropped because the finger fell below the hold threshold
     first_close_s: np.ndarray     # grip command -> closed threshold, even if the candidate fails later
     currents_A: list[np.ndarray] | None   # applied currents per step (record=True)
+    end_state: S.State            # the state at the open crossing (the next grip command; nan if not finished)
 
 
 def _excursion(state: S.State, task: tk.Task) -> np.ndarray:
     return S.fg.tendon_excursion(S.fg.theta_from_q(state.q), task.model.finger)
+
+
+def _batch_of(state: S.State, B: int) -> S.State:
+    """``state`` with batch B: a batch of one is repeated, a batch of B is copied."""
+    n = int(np.shape(state.T_K)[0])
+    if n not in (1, B):
+        raise ValueError(f"rollout: start state batch {n} does not match {B} candidates")
+    return S.State(*(np.repeat(np.asarray(a, dtype=float), B // n, axis=0) for a in state))
 
 
 def _overlap(a0, a1, b0, b1):
@@ -160,14 +190,21 @@ def _overlap(a0, a1, b0, b1):
 
 def rollout(task: tk.Task, state0: S.State, t_on_s, T_hold_K, level=0.0, t_level_s=0.0, *,
             T_close_K=np.nan, bound_s: float = math.inf, horizon_s: float = HORIZON_S, record: bool = False,
-            prune: bool = True) -> Rollout:
+            prune: bool = True, offset_s=0.0, pre_start_s=np.nan, pre_s=0.0) -> Rollout:
     """Simulate one cycle from ``state0`` (batch of one, at a grip command) for every
     candidate schedule: ``I_max`` for ``t_on_s``, then ``level * I_max`` for ``t_level_s``,
     then the regulation at ``T_close_K`` until closed (nan = the hold's) and at ``T_hold_K``
-    while holding (nan = no current), no current after release (see the module docstring).
-    Arguments broadcast to one value per candidate."""
-    t_on, T_hold, lev, t_lev, T_close = (np.array(v, dtype=float) for v in np.broadcast_arrays(
-        np.atleast_1d(np.asarray(t_on_s, dtype=float)), T_hold_K, level, t_level_s, T_close_K))
+    while holding (nan = no current), no current after release but the pre-heat: ``I_max``
+    from ``pre_start_s`` after the release command for ``pre_s`` (nan: none; see the module
+    docstring).
+    Arguments broadcast to one value per candidate; ``state0`` is a batch of one or one
+    start state per candidate. Pruning (``prune``, ``bound_s``) compares ``offset_s`` + the
+    cycle time (per candidate: time already spent before this cycle, for the pre-heat's
+    two-cycle objective)."""
+    t_on, T_hold, lev, t_lev, T_close, pre0, pre_len = (np.array(v, dtype=float) for v in np.broadcast_arrays(
+        np.atleast_1d(np.asarray(t_on_s, dtype=float)), T_hold_K, level, t_level_s, T_close_K, pre_start_s, pre_s))
+    pre0 = np.where(np.isfinite(pre0), pre0, math.inf)
+    pre1 = pre0 + pre_len
     B = t_on.size
     cfg = task.config
     dt, I_max = float(cfg.dt_s), float(cfg.I_max_A)
@@ -176,8 +213,9 @@ def rollout(task: tk.Task, state0: S.State, t_on_s, T_hold_K, level=0.0, t_level
     n_sub = S.n_substeps(dt, model)
     h_sub = dt / n_sub
     t_end = t_on + t_lev
+    off = np.broadcast_to(np.asarray(offset_s, dtype=float), (B,))
 
-    st = S.State(*(np.repeat(np.asarray(a, dtype=float).reshape((1,) + np.shape(a)[1:]), B, axis=0) for a in state0))
+    st = _batch_of(state0, B)
     book = tk.new_book(B, st.T_K)
     ids = np.arange(B)
     ex_prev = _excursion(st, task)
@@ -195,6 +233,7 @@ def rollout(task: tk.Task, state0: S.State, t_on_s, T_hold_K, level=0.0, t_level
     best = float(bound_s)
     max_steps = int(math.ceil(horizon_s / dt))
     hold_cur = np.empty(B)
+    end = S.State(*(np.full((B,) + np.shape(a)[1:], np.nan) for a in st))
 
     for k in range(max_steps):
         if ids.size == 0:
@@ -210,7 +249,10 @@ def rollout(task: tk.Task, state0: S.State, t_on_s, T_hold_K, level=0.0, t_level
         hc = _hold_currents(model.thermal, model.kinetics, st.T_K, st.xi, F_now, np.where(after, target, np.nan),
                             I_max, h_sub, n_sub, model.linear_thermal, hold_cur[:ids.size])
         grip = tk.grip_command(book.phase)
-        cur = np.where(grip, np.where(after, hc, heat), 0.0)
+        # the pre-heat, by the time since the release command (the opening's t_phase)
+        tp = book.t_phase
+        pre = I_max * np.sqrt(_overlap(tp, tp + dt, pre0[ids], pre1[ids]) / dt)
+        cur = np.where(grip, np.where(after, hc, heat), np.where(book.phase == tk.OPENING, pre, 0.0))
         engaged[ids[grip & after & (hc > 0)]] = True
         ga = grip & after
         min_T[ids[ga]] = np.minimum(min_T[ids[ga]], st.T_K[ga])
@@ -245,10 +287,12 @@ def rollout(task: tk.Task, state0: S.State, t_on_s, T_hold_K, level=0.0, t_level
             out_ol[j] = metrics["open_latency_s"][ok_done]
             out_pk[j] = metrics["peak_temperature_C"][ok_done]
             out_en[j] = metrics["energy_J"][ok_done]
+            for a_end, a_new in zip(end, new):
+                a_end[j] = a_new[ok_done]
             if prune:
-                best = min(best, float(np.min(ct)))
+                best = min(best, float(np.min(ct + off[j])))
         dead |= done
-        dead |= book.t_cycle > best + 1e-9
+        dead |= book.t_cycle + off[ids] > best + 1e-9
         if np.any(dead):
             keep = ~dead
             ids = ids[keep]
@@ -259,7 +303,7 @@ def rollout(task: tk.Task, state0: S.State, t_on_s, T_hold_K, level=0.0, t_level
             st, ex_prev = new, ex
     feasible = np.isfinite(out_ct)
     return Rollout(out_ct, out_score, out_cl, out_ol, out_pk, out_en, feasible, engaged, margin, min_T, hold_failed, out_fc,
-                   [np.asarray(r) for r in recs] if record else None)
+                   [np.asarray(r) for r in recs] if record else None, end)
 
 
 # ------------------------------------------------------------------ the plan
@@ -276,9 +320,12 @@ class Plan(NamedTuple):
     open_latency_s: float
     peak_temperature_C: float
     energy_J: float
-    currents_A: np.ndarray         # per control step from the grip command (0 after release)
+    currents_A: np.ndarray         # per control step from the grip command to the open crossing (0 after release but the pre-heat)
     feasible: bool
     evaluations: int
+    pre_start_s: float = math.nan  # pre-heat (I_max) from this long after the release command ...
+    pre_s: float = 0.0             # ... for this long (0: none)
+    next_cycle_s: float = math.nan  # the next cycle's planned time from this plan's end state (pre-heat search)
 
 
 INFEASIBLE = Plan(math.nan, 0.0, 0.0, None, None, math.inf, math.nan, math.nan, math.nan, math.nan, np.zeros(0), False, 0)
@@ -305,8 +352,13 @@ def _key_of(r: Rollout, i: int) -> tuple[float, float]:
 
 
 def plan_cycle(task: tk.Task, state0: S.State, *, horizon_s: float = HORIZON_S, seed: int = 0,
-               t_on_margin_s: float = 0.0) -> Plan:
+               t_on_margin_s: float = 0.0, next_plan=None) -> Plan:
     """Time-optimal schedule for one cycle from ``state0`` (at the grip command).
+
+    ``next_plan``: when another cycle follows and the env lets current through while
+    releasing, a function ``state -> Plan`` that plans the next cycle (without a pre-heat of
+    its own) from its grip command; then the pre-heat at the end of this cycle's opening is
+    searched (:func:`_search_preheat`) for the least time of this cycle and the next.
 
     ``t_on_margin_s`` > 0 lengthens the full-current pulse of the optimum found by that much
     (a demonstration for behaviour cloning that does not sit on the knife edge: a pulse
@@ -316,7 +368,7 @@ def plan_cycle(task: tk.Task, state0: S.State, *, horizon_s: float = HORIZON_S, 
     cfg = task.config
     dt = float(cfg.dt_s)
     kin = task.preset.params.kinetics
-    lo_T, hi_T = float(np.min(task.model.thermal.T_amb)) + 1.0, task.T_max_K - 1.0
+    lo_T, hi_T = float(np.min(task.model.thermal.T_amb_K)) + 1.0, task.T_max_K - 1.0
     # the fastest closing: full current, regulated 1 K under T_max (sets the t_on range, and
     # shows whether closing is possible at all)
     probe = rollout(task, state0, [0.0], [hi_T], T_close_K=[hi_T], horizon_s=horizon_s)
@@ -369,6 +421,25 @@ def plan_cycle(task: tk.Task, state0: S.State, *, horizon_s: float = HORIZON_S, 
                 x_best, k_best = (tt[i], TT[i], 0.0, 0.0, CC[i]), _key_of(r, i)
                 eng, marg = r.hold_engaged[i], r.hold_margin_m[i]
         step *= 2.0 / (N_FINE - 1)
+    if not regulated and x_best[0] > 0:
+        # the knife edge: the cycle is fastest for the shortest pulse that still closes (the
+        # closing creeps, the opening starts cooler); bisect the interval below the best
+        # pulse (one zoom spacing) between the pulses that close and those that stall
+        lo, hi = max(x_best[0] - step, dt / 100), x_best[0]
+        for _ in range(N_EDGE):
+            pts = np.linspace(lo, hi, N_EDGE_POINTS + 2)[1:-1]
+            r = rollout(task, state0, pts, x_best[1], T_close_K=np.nan, horizon_s=min(horizon_s, k_best[0] + 2.0),
+                        prune=False)
+            evals += pts.size
+            if not np.any(r.feasible):
+                lo = pts[-1]
+                continue
+            i = int(np.lexsort((r.score_s, r.cycle_time_s))[0])
+            if _key_of(r, i) < k_best:
+                x_best, k_best = (pts[i], x_best[1], 0.0, 0.0, x_best[4]), _key_of(r, i)
+                eng, marg = r.hold_engaged[i], r.hold_margin_m[i]
+            j = int(np.argmax(r.feasible))            # the shortest pulse that closes
+            lo, hi = (pts[j - 1] if j > 0 else lo), pts[j]
 
     # stage 2, when the hold constraint is what limits the cycle (the finger comes close to
     # the hold threshold, or the hold current is used):
@@ -407,6 +478,15 @@ def plan_cycle(task: tk.Task, state0: S.State, *, horizon_s: float = HORIZON_S, 
     t_on = t_on + t_on_margin_s if t_on > 0 else t_on
     final = rollout(task, state0, [t_on], [T_h], lev, t_lev, T_close_K=[T_c], horizon_s=horizon_s, record=True)
     evals += 1
+    pre0, pre_len, next_s = math.nan, 0.0, math.nan
+    if next_plan is not None and final.feasible[0]:
+        pre0, pre_len, next_s, n_ev = _search_preheat(task, state0, (t_on, T_h, lev, t_lev, T_c), final, next_plan,
+                                                      horizon_s)
+        evals += n_ev
+        if pre_len > 0:
+            final = rollout(task, state0, [t_on], [T_h], lev, t_lev, T_close_K=[T_c], horizon_s=horizon_s, record=True,
+                            pre_start_s=pre0, pre_s=pre_len)
+            evals += 1
     used_hold = bool(final.hold_engaged[0])
     return Plan(t_on_s=float(t_on), level=float(lev), t_level_s=float(t_lev),
                 T_close_C=float(T_c - KELVIN_OFFSET) if np.isfinite(T_c) else None,
@@ -414,7 +494,75 @@ def plan_cycle(task: tk.Task, state0: S.State, *, horizon_s: float = HORIZON_S, 
                 cycle_time_s=float(final.cycle_time_s[0]), close_latency_s=float(final.close_latency_s[0]),
                 open_latency_s=float(final.open_latency_s[0]), peak_temperature_C=float(final.peak_temperature_C[0]),
                 energy_J=float(final.energy_J[0]), currents_A=final.currents_A[0], feasible=bool(final.feasible[0]),
-                evaluations=evals)
+                evaluations=evals, pre_start_s=float(pre0), pre_s=float(pre_len), next_cycle_s=float(next_s))
+
+
+def _search_preheat(task: tk.Task, state0: S.State, x, base: Rollout, next_plan, horizon_s: float):
+    """The pre-heat at the end of the opening: full current from ``lead`` before the open
+    crossing of the schedule ``x`` (``base``: its rollout) for ``length``. The wire warms
+    below As, where xi is frozen, while the finger's lag keeps it moving to the open
+    threshold; the next cycle starts warmer. Objective: this cycle's time (the pre-heat may
+    delay the crossing) plus the next cycle's planned time (``next_plan`` from the state at
+    the crossing). Candidates: leads on :data:`PRE_LEADS_STEPS` with lengths of the whole
+    lead and of half of it; per crossing delay in :data:`PRE_DELAYS_STEPS` steps, the one
+    that puts the most heat in is planned through, and the leads of the best are then
+    bisected at the delay boundary (:data:`N_PRE_EDGE` rounds). Returns
+    (pre_start_s, pre_s, next cycle's time, evaluations); pre_s = 0 when no pre-heat beats
+    none."""
+    dt = float(task.config.dt_s)
+    t_on, T_h, lev, t_lev, T_c = x
+    ct0, L0 = float(base.cycle_time_s[0]), float(base.open_latency_s[0])
+    ref = next_plan(S.State(*(a[:1] for a in base.end_state)))
+    evals = ref.evaluations
+    best = (ct0 + ref.cycle_time_s, math.nan, 0.0, ref.cycle_time_s)     # (total, start, length, next)
+    if not ref.feasible:
+        return best[1], best[2], best[3], evals
+
+    def run(start, length):
+        r = rollout(task, state0, np.full(start.size, t_on), T_h, lev, t_lev, T_close_K=T_c, pre_start_s=start,
+                    pre_s=length, horizon_s=min(horizon_s, ct0 + 2.0), prune=False)
+        return r, np.round((r.cycle_time_s - ct0) / dt)
+
+    leads = np.array(PRE_LEADS_STEPS, dtype=float) * dt
+    leads = leads[leads < L0 - dt]
+    starts = np.concatenate([L0 - leads, L0 - leads])
+    lens = np.concatenate([leads, 0.5 * leads])
+    r, delay = run(starts, lens)
+    evals += starts.size
+    for dl in PRE_DELAYS_STEPS:
+        sel = r.feasible & (delay == dl)
+        if not np.any(sel):
+            continue
+        i = int(np.argmax(np.where(sel, r.energy_J, -np.inf)))
+        # the longest lead of this delay that still heats more: bisect toward the next lead
+        lo_lead, length_frac = L0 - starts[i], lens[i] / (L0 - starts[i])
+        longer = leads[leads > lo_lead + 1e-12]
+        hi_lead = float(longer[0]) if longer.size else lo_lead
+        s_i, l_i, e_i = starts[i], lens[i], r.energy_J[i]
+        for _ in range(N_PRE_EDGE if hi_lead > lo_lead else 0):
+            lead = np.linspace(lo_lead, hi_lead, N_PRE_EDGE_POINTS + 2)[1:-1]
+            rr, dd = run(L0 - lead, length_frac * lead)
+            evals += lead.size
+            good = rr.feasible & (dd == dl)
+            if np.any(good):
+                k = int(np.argmax(np.where(good, rr.energy_J, -np.inf)))
+                if rr.energy_J[k] > e_i:
+                    s_i, l_i, e_i = L0 - lead[k], length_frac * lead[k], rr.energy_J[k]
+                    lo_lead = lead[k]
+                bad = lead[(lead > lo_lead) & ~good]
+                hi_lead = float(bad[0]) if bad.size else hi_lead
+            else:
+                hi_lead = float(lead[0])
+        fin, _ = run(np.array([s_i]), np.array([l_i]))
+        evals += 1
+        if not fin.feasible[0]:
+            continue
+        nxt = next_plan(S.State(*(a[:1] for a in fin.end_state)))
+        evals += nxt.evaluations
+        total = float(fin.cycle_time_s[0]) + nxt.cycle_time_s
+        if nxt.feasible and total < best[0] - 1e-9:
+            best = (total, float(s_i), float(l_i), nxt.cycle_time_s)
+    return best[1], best[2], best[3], evals
 
 
 # ------------------------------------------------------------------ the controller
@@ -448,15 +596,16 @@ class OptimalController(Controller):
     # ``get(key) -> Plan | None`` and ``put(key, plan)`` (sma_grip_env.distributed's Ray store)
     plan_store: Any = None
 
-    def __init__(self, horizon_s: float = HORIZON_S, t_on_margin_s: float = 0.0) -> None:
+    def __init__(self, horizon_s: float = HORIZON_S, t_on_margin_s: float = 0.0, preheat: bool = False) -> None:
         super().__init__()
         self.horizon_s = float(horizon_s)
         self.t_on_margin_s = float(t_on_margin_s)
+        self.preheat = bool(preheat)
         self.plans: list[Plan] = []
         self.last_plan: Plan | None = None
 
     def settings(self) -> dict[str, Any]:
-        return {"horizon_s": self.horizon_s, "t_on_margin_s": self.t_on_margin_s}
+        return {"horizon_s": self.horizon_s, "t_on_margin_s": self.t_on_margin_s, "preheat": self.preheat}
 
     def _on_reset(self) -> None:
         if self.task.config.action_repeat != 1:
@@ -473,18 +622,33 @@ class OptimalController(Controller):
         state = self.handle.state_for(i) if self.handle.has_state else None
         if state is None:
             state = _state_from_obs(obs_row, task)
-        key = (_key(task, state), self.horizon_s, self.t_on_margin_s)
+        cycle = self.handle.cycle_for(i)
+        # the pre-heat needs a next cycle in this episode and current while releasing
+        # (not with release_interlock; not with a bare task, whose cycle count is unknown)
+        preheat = self.preheat and not task.config.release_interlock and cycle is not None \
+            and cycle + 1 < task.config.n_cycles
+        return self._plan(task, state, preheat)
+
+    def _plan(self, task: tk.Task, state: S.State, preheat: bool) -> Plan:
+        key = (_key(task, state), self.horizon_s, self.t_on_margin_s, preheat)
         plan = self._CACHE.get(key)
         if plan is None and self.plan_store is not None:
             plan = self.plan_store.get(key)
         if plan is None:
-            plan = plan_cycle(task, state, horizon_s=self.horizon_s, t_on_margin_s=self.t_on_margin_s)
+            nxt = (lambda st: self._plan(task, st, False)) if preheat else None
+            plan = plan_cycle(task, state, horizon_s=self.horizon_s, t_on_margin_s=self.t_on_margin_s, next_plan=nxt)
             if self.plan_store is not None:
                 self.plan_store.put(key, plan)
             if len(self._CACHE) >= self._CACHE_MAX:
                 self._CACHE.clear()
             self._CACHE[key] = plan
         return plan
+
+    def n_plans(self) -> int:
+        return len(self.plan_log)
+
+    def plans_since(self, k: int) -> list[tuple[int, Plan]]:
+        return self.plan_log[k:]
 
     def _current(self, obs, phase, start):
         out = np.zeros(self.n_envs)
@@ -496,9 +660,9 @@ class OptimalController(Controller):
             self._sched[i] = plan.currents_A if plan.feasible else None
             self._step[i] = 0
         for i in range(self.n_envs):
-            if phase[i] == OPENING:
-                continue
             sched = self._sched[i]
+            if phase[i] == OPENING and sched is None:
+                continue
             k = self._step[i]
             if sched is not None and k < sched.size:
                 out[i] = sched[k]

@@ -10,12 +10,13 @@ from gymnasium import spaces
 
 from .. import system as S
 from ..params import KELVIN_OFFSET
+from . import core
 from . import kernel as K
 from . import task as tk
 from .observation import N_OBS, OBS_TABLE_MARKOV, obs_bounds, observation_table_markdown
 
 
-class SMAGripEnv(gym.Env):
+class SMAGripEnv(core.BufferViews, gym.Env):
     """
     ## Description
 
@@ -149,7 +150,8 @@ class SMAGripEnv(gym.Env):
         self.render_mode = render_mode
         self.metadata = {**self.metadata, "render_fps": max(1, int(round(1.0 / self.config.decision_s)))}
         self._base_task = tk.compile_task(self.config)
-        self.task = self._base_task
+        self._core = core.make_params(self._base_task)
+        self._task: tk.Task | None = self._base_task
         self.action_space = spaces.Box(-1.0, 1.0, (1,), dtype=np.float32)
         self.observation_space = spaces.Box(*obs_bounds(self.config.markov_observation), dtype=np.float32)
         self.state: S.State | None = None   # views into the compiled step's buffers (updated in place)
@@ -157,9 +159,16 @@ class SMAGripEnv(gym.Env):
         self.sampled: dict[str, float] = {}
         self.last_current_A = 0.0
         self._renderer = None
-        self._buf: K.Buffers | None = None
-        self._packed: tuple[tk.Task, np.ndarray, np.ndarray] | None = None  # task, pack_shared, pack_env
-        self._shared_nominal = K.pack_shared(self._base_task)   # reused by randomized resets
+        self._buf = K.new_buffers(1, self.config.markov_observation)
+        self._views = K.views(self._buf)   # State / Book views of the buffers (follow every step)
+        self._Pe = self._core.nominal_set   # this episode's parameter set (kernel.ENV layout)
+
+    @property
+    def task(self) -> tk.Task:
+        """This episode's task (randomized: compiled when first asked, :func:`core.randomized_task`)."""
+        if self._task is None:
+            self._task = core.randomized_task(self._core, self.sampled)
+        return self._task
 
     # ------------------------------------------------------------------ API
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
@@ -169,25 +178,14 @@ class SMAGripEnv(gym.Env):
         T0_C = options.pop("initial_temperature_C", None)
         if options:
             raise ValueError(f"unknown reset option(s): {', '.join(sorted(options))}")
-        if randomize:
-            pre, self.sampled = tk.sample_preset(self._base_task.preset, self.config.randomization, self.np_random)
-            self.task = tk.compile_task(self.config, pre, limits_from=self._base_task)
-        else:
-            self.task, self.sampled = self._base_task, {}
-        model = self.task.model
         T0 = None if T0_C is None else float(T0_C) + KELVIN_OFFSET
-        if self._buf is None:
-            self._buf = K.new_buffers(1, self.config.markov_observation)
-        if self._packed is None or self._packed[0] is not self.task:
-            # a randomized task shares the nominal finger, force law and thresholds (compile_task)
-            shared = self._shared_nominal if self.task.model.finger is self._base_task.model.finger and \
-                self.task.model.linear_thermal == self._base_task.model.linear_thermal else K.pack_shared(self.task)
-            self._packed = (self.task, shared, K.pack_env(model.thermal, model.kinetics))
         buf = self._buf
-        K.put_envs(buf, [0], S.initial_state(model, (1,), T_K=T0))
-        self.state, self.book = K.views(buf)
+        Pe = np.empty_like(self._core.nominal_set) if randomize else self._core.nominal_set
+        self.sampled = core.reset_envs(self._core, buf, Pe, [0], [self.np_random], randomize, T0)[0]
+        self._Pe = Pe
+        self._task = None if self.sampled else self._base_task
+        self.state, self.book = self._views
         self.last_current_A = 0.0
-        K.env_observe(self._packed[1], self._packed[2], buf.X, buf.XI, np.zeros(1, dtype=np.int64), buf.obs)
         info = {"sampled_parameters": dict(self.sampled)} if self.sampled else {}
         if self.render_mode == "human":
             self.render()
@@ -195,13 +193,13 @@ class SMAGripEnv(gym.Env):
 
     def step(self, action):
         buf = self._buf
-        if self.state is None or buf is None:
+        if self.state is None:
             raise RuntimeError("call reset() before step()")
         if type(action) is np.ndarray and action.dtype.kind == "f" and action.size == 1:
             buf.action[0] = action.item()
         else:
             buf.action[0] = K.real_actions(action, 1)[0]
-        status = K.env_step(self._packed[1], self._packed[2], buf.X, buf.XI, buf.obs)
+        status = core.transition(self._core, self._Pe, buf)
         if status:
             if status == K.BAD_ACTION:
                 raise ValueError(f"action must be finite, got {np.asarray(action).tolist()}")
@@ -214,16 +212,6 @@ class SMAGripEnv(gym.Env):
         if self.render_mode == "human":
             self.render()
         return buf.obs[0].copy(), o[tk.O_REWARD], terminated, truncated, info
-
-    def __getstate__(self):
-        d = dict(self.__dict__)
-        d["state"] = d["book"] = None  # views into _buf: rebuilt on unpickling
-        return d
-
-    def __setstate__(self, d):
-        self.__dict__.update(d)
-        if self._buf is not None:
-            self.state, self.book = K.views(self._buf)
 
     def render(self):
         if self.render_mode is None:

@@ -9,11 +9,14 @@ preallocated arrays. The single env calls it with a batch of one, the vector env
 the whole batch.
 
 A numba call pays for every argument it unboxes (a NamedTuple of arrays costs as much as
-all its arrays), so the parameters reach the kernel flattened into two float arrays
-(:func:`pack_shared`: finger, force law, task, scene flags; :func:`pack_env`: one row of
-thermal and kinetics parameters per parameter set) and each env's state, book, action and
-outputs live in one float row and one int row (:class:`Buffers`), with NamedTuple views for
-Python (:func:`views`). :func:`env_step_parallel` is the same step over numba's threads
+all its arrays), so the parameters reach the kernel in two float arrays laid out by the
+blocks' own field lists (:mod:`sma_grip_env.physics.layout`): :data:`SHARED`
+(:func:`pack_shared`: the FingerModel, ForceK, TaskK and StepK blocks, then the force table)
+and :data:`ENV` (:func:`pack_env`: one row per ThermalK / KineticsK field, one column per
+parameter set). The kernel reads them back by the generated, compiled
+:func:`_shared_params` / :func:`_env_params` into the same NamedTuples, with the same field
+names. Each env's state, book, action and outputs live in one float row and one int row
+(:class:`Buffers`), with NamedTuple views for Python (:func:`views`). :func:`env_step_parallel` is the same step over numba's threads
 (the vector env's ``parallel=True``).
 """
 
@@ -25,88 +28,80 @@ from typing import NamedTuple
 import numpy as np
 
 from .. import system as S
-from ..integrators import METHODS
+from ..integrators import Integrator
 from ..params import KELVIN_OFFSET
 from ..physics import finger as fg
 from ..physics import thermal
-from ..physics._jit import njit, njit_inline, njit_parallel, prange
+from ..physics._jit import njit, njit_parallel, prange
+from ..physics.layout import Columns, Flat
 from . import task as tk
 from .observation import N_OBS, N_OBS_MARKOV, force_1, observe_1, observe_markov_1
 
 # ------------------------------------------------------------------ packed layouts
-# per-env float row: state (T, xi, q, q', theta_v), the book's float fields, the action,
-# then the step's outputs (:data:`task.OUTPUTS`)
-X_T, X_XI, X_Q, X_QD, X_THV = 0, 1, 2, 5, 8
-N_STATE = 11
+# per-env float row: the state (the fields of system.State, theta_v last), the book's float
+# fields, the action, then the step's outputs (:data:`task.OUTPUTS`)
+STATE_SIZES = {"T_K": 1, "xi": 1, "q": 3, "qd": 3, "theta_v": 3}
+assert tuple(STATE_SIZES) == S.State._fields
+_STATE_AT = dict(zip(STATE_SIZES, np.cumsum([0, *STATE_SIZES.values()])[:-1].tolist()))
+X_T, X_XI, X_Q, X_QD, X_THV = (_STATE_AT[f] for f in S.State._fields)
+N_STATE = sum(STATE_SIZES.values())
 X_BOOK = N_STATE
 X_ACTION = X_BOOK + len(tk.BOOK_FLOAT)
 X_OUT = X_ACTION + 1
 N_X = X_OUT + len(tk.OUTPUTS)
 
-# shared parameters: finger, force law, task, flags, then the force table
-N_FINGER = sum(n for _, n in fg.FLAT_FIELDS)
-P_FORCE = N_FINGER                      # model, delta0, k, delta_max, grid0, dgrid, c_t
-P_TASK = P_FORCE + 7
-P_FLAGS = P_TASK + len(tk.TaskK._fields)  # n_sub, dynamic, method, coriolis, relax, linear, repeat, markov,
-P_TABLE = P_FLAGS + 9                     # release interlock
 
-# per-parameter-set row: ThermalK floats, its two modes, then KineticsK
-_TH_FLOATS = tuple(f for f in thermal.ThermalK._fields if f not in ("conv_mode", "res_mode"))
-N_ENV_PARAMS = len(_TH_FLOATS) + 2 + len(thermal.KineticsK._fields)
+
+class StepK(NamedTuple):
+    """How the kernel steps: the scene's and the task's switches (shared by all envs)."""
+
+    n_substeps: int              # physics sub-steps per dt_s (:func:`system.n_substeps`)
+    finger_dynamics: bool        # integrate the finger (False: quasi-static equilibrium)
+    integrator: Integrator
+    coriolis: bool
+    relaxation: bool             # the flexures' Maxwell state theta_v is integrated (Model.relax)
+    linear_thermal: bool         # the closed-form thermal step is exact (Model.linear_thermal)
+    action_repeat: int
+    markov_observation: bool
+    release_interlock: bool
+
+
+SHARED = Flat(fg.FingerModel, S.ForceK, tk.TaskK, StepK)
+"""The shared parameters as one float vector: finger, force law, task numbers, step switches,
+then the force law's table (:func:`pack_shared`; read in the kernel by :func:`_shared_params`)."""
+ENV = Columns(thermal.ThermalK, thermal.KineticsK)
+"""The per-parameter-set parameters as a (fields, sets) matrix, one row per field of ThermalK
+then KineticsK (:func:`pack_env`; each env's set read by :func:`_env_params`, the whole
+matrix as rows over the sets by :func:`env_param_rows`)."""
+N_ENV_PARAMS = ENV.n_rows
+
+_shared_params = SHARED.compiled_unpack("_shared_params", __name__)
+_env_params = ENV.compiled_set("_env_params", __name__)
+env_param_rows = ENV.compiled_rows("env_param_rows", __name__)
 
 # status codes of env_step / env_step_parallel
 OK, BAD_ACTION, NON_FINITE = 0, 1, 2
 
 
+def step_k(task: tk.Task, dt: float | None = None) -> StepK:
+    m, sc, cfg = task.model, task.model.scene, task.config
+    dt = cfg.dt_s if dt is None else dt
+    return StepK(n_substeps=S.n_substeps(dt, m), finger_dynamics=sc.finger_dynamics, integrator=Integrator[sc.integrator],
+                 coriolis=sc.coriolis, relaxation=m.relax, linear_thermal=m.linear_thermal,
+                 action_repeat=cfg.action_repeat, markov_observation=cfg.markov_observation,
+                 release_interlock=cfg.release_interlock)
+
+
 def pack_shared(task: tk.Task, dt: float | None = None) -> np.ndarray:
-    """Flatten the shared parameters of a task (finger, force law, task numbers, scene flags)."""
+    """The shared parameters of a task in the :data:`SHARED` layout."""
     m = task.model
-    fm, fo, sc = m.finger, m.force, m.scene
-    dt = task.config.dt_s if dt is None else dt
-    parts = [fg.flatten(fm)]
-    parts.append(np.array([fo.model, fo.delta0, fo.k, fo.delta_max, fo.grid0, fo.dgrid, fo.c_t], dtype=float))
-    parts.append(np.array(tk.task_k(task, dt), dtype=float))
-    cfg = task.config
-    parts.append(np.array([S.n_substeps(dt, m), sc.finger_dynamics, METHODS[sc.integrator], sc.coriolis, m.relax,
-                           m.linear_thermal, cfg.action_repeat, cfg.markov_observation, cfg.release_interlock],
-                          dtype=float))
-    parts.append(np.asarray(fo.table, dtype=float))
-    return np.ascontiguousarray(np.concatenate(parts))
+    return SHARED.pack(m.finger, m.force, tk.task_k(task, dt), step_k(task, dt))
 
 
 def pack_env(th: thermal.ThermalK, kin: thermal.KineticsK) -> np.ndarray:
-    """(n_sets, N_ENV_PARAMS): one row per thermal/kinetics parameter set of the kernel tuples."""
-    n = th.T_amb.shape[0]
-    cols = [th[thermal.ThermalK._fields.index(f)] for f in _TH_FLOATS]
-    cols += [np.full(n, float(th.conv_mode)), np.full(n, float(th.res_mode))]
-    cols += list(kin)
-    return np.ascontiguousarray(np.array([np.asarray(c, dtype=float) for c in cols]).T)
-
-
-@njit
-def _unpack(P):
-    """Rebuild the shared kernel tuples (FingerModel, ForceK, TaskK) from the packed array (the
-    FingerModel in its tuple form, :func:`physics.finger.scalar_model_from_flat`); each env's
-    ThermalK / KineticsK come from :func:`_param_row`."""
-    fm = fg.scalar_model_from_flat(P, 0)
-    f = P_FORCE
-    fo = S.ForceK(int(P[f]), P[f + 1], P[f + 2], P[f + 3], P[f + 4], P[f + 5], P[P_TABLE:], P[f + 6])
-    t = P_TASK
-    tkk = tk.TaskK(P[t], P[t + 1], P[t + 2], P[t + 3], P[t + 4], P[t + 5], P[t + 6], P[t + 7], P[t + 8], P[t + 9],
-                   P[t + 10], P[t + 11], P[t + 12], P[t + 13], P[t + 14], P[t + 15], P[t + 16], P[t + 17],
-                   P[t + 18], P[t + 19], P[t + 20])
-    return fm, fo, tkk
-
-
-@njit
-def _param_row(Pe, p):
-    """Env ``p``'s thermal and kinetics parameters as kernel tuples of 1-tuples (indexed with
-    0 like the per-env arrays): no arrays to reference-count in the physics calls."""
-    r = Pe[p]
-    th = thermal.ThermalK((r[0],), (r[1],), (r[2],), (r[3],), (r[4],), (r[5],), (r[6],), (r[7],), (r[8],), (r[9],),
-                          (r[10],), int(r[11]), int(r[12]))
-    kin = thermal.KineticsK((r[13],), (r[14],), (r[15],), (r[16],), (r[17],), (r[18],))
-    return th, kin
+    """(N_ENV_PARAMS, n_sets): the thermal/kinetics parameter sets of the kernel tuples in the
+    :data:`ENV` layout (one row per field, contiguous over the sets)."""
+    return ENV.pack(th, kin)
 
 
 @njit
@@ -114,8 +109,8 @@ def _excursion(x, r):
     return fg.excursion_1(x[X_Q], x[X_Q + 1] - x[X_Q], x[X_Q + 2] - x[X_Q + 1], r)
 
 
-@njit_inline
-def _env_step_one(e, P, Pe, X, XI, obs, fm, fo, tkk):
+@njit
+def _env_step_one(e, Pe, X, XI, obs, fm, fo, tkk, stp):
     """Env ``e`` of :func:`env_step`; returns :data:`OK` or :data:`NON_FINITE`.
 
     One env step is ``action_repeat`` physics steps of ``dt_s`` at the same current (fewer if
@@ -124,22 +119,13 @@ def _env_step_one(e, P, Pe, X, XI, obs, fm, fo, tkk):
     physics step's bookkeeping pays ``shaping_gamma phi' - phi``; the ``(1 - shaping_gamma)
     phi`` of every inner step is paid back), so the agent's discount applies once per
     decision; a cycle that completes inside the step reports its metrics."""
-    g = P_FLAGS
-    n_sub = int(P[g])
-    dynamic = P[g + 1] > 0.5
-    method = int(P[g + 2])
-    coriolis = P[g + 3] > 0.5
-    relax = P[g + 4] > 0.5
-    linear = P[g + 5] > 0.5
-    repeat = int(P[g + 6])
-    markov = P[g + 7] > 0.5
-    interlock = P[g + 8] > 0.5
+    relax = stp.relaxation
     ny = 9 if relax else 6
     x = X[e]
     bi = XI[e]
     o = x[X_OUT:]
     cur = tk.current_1(x[X_ACTION], tkk)
-    thr, kinr = _param_row(Pe, e if Pe.shape[0] > 1 else 0)
+    thr, kinr = _env_params(Pe, e if Pe.shape[1] > 1 else 0)
     status = OK
     reward = 0.0
     payback = 0.0
@@ -151,12 +137,13 @@ def _env_step_one(e, P, Pe, X, XI, obs, fm, fo, tkk):
     T1 = x[X_T]
     xi1 = x[X_XI]
     cur_last = cur
-    for k in range(repeat):
+    for k in range(stp.action_repeat):
         T0 = x[X_T]
-        ex_prev = _excursion(x, fm.r)
-        cur_last = 0.0 if interlock and not tk.grip_command_1(bi[tk.I_PHASE]) else cur
-        T1, xi1, y, joule, _ = S.step_env_1(T0, x[X_XI], x[X_Q:X_Q + ny].copy(), cur_last, tkk.dt_s, n_sub, 0, thr,
-                                            kinr, fm, fo, dynamic, method, coriolis, relax, linear)
+        ex_prev = _excursion(x, fm.r_m)
+        cur_last = 0.0 if stp.release_interlock and not tk.grip_command_1(bi[tk.I_PHASE]) else cur
+        T1, xi1, y, joule, _ = S.step_env_1(T0, x[X_XI], x[X_Q:X_Q + ny].copy(), cur_last, tkk.dt_s, stp.n_substeps,
+                                            0, thr, kinr, fm, fo, stp.finger_dynamics, stp.integrator, stp.coriolis,
+                                            relax, stp.linear_thermal)
         x[X_T] = T1
         x[X_XI] = xi1
         for j in range(ny):
@@ -168,7 +155,7 @@ def _env_step_one(e, P, Pe, X, XI, obs, fm, fo, tkk):
         for j in range(N_STATE):
             if not math.isfinite(x[j]):
                 status = NON_FINITE
-        ex = _excursion(x, fm.r)
+        ex = _excursion(x, fm.r_m)
         F = S.tendon_1(ex, xi1, fo)[0]
         tk.advance_1(tkk, x[X_BOOK:X_ACTION], bi, ex_prev, T0, ex, F, T1, joule, o)
         reward += o[tk.O_REWARD]
@@ -178,10 +165,10 @@ def _env_step_one(e, P, Pe, X, XI, obs, fm, fo, tkk):
         truncated = not terminated and bi[tk.I_EP_STEPS] * tkk.dt_s >= tkk.max_episode_s - 1e-9
         if terminated or truncated or status != OK:
             break
-        if k < repeat - 1 and tkk.w_shaping_gamma != 1.0:
+        if k < stp.action_repeat - 1 and tkk.reward_shaping_gamma != 1.0:
             # the inner step's phi is paid at gamma = 1: shaping telescopes over the decision
-            payback += (1.0 - tkk.w_shaping_gamma) * tk.potential_1(bi[tk.I_PHASE], bi[tk.I_CYCLE], ex, T1, tkk)
-    if repeat > 1:
+            payback += (1.0 - tkk.reward_shaping_gamma) * tk.potential_1(bi[tk.I_PHASE], bi[tk.I_CYCLE], ex, T1, tkk)
+    if stp.action_repeat > 1:
         x[X_BOOK + tk.B_EP_RETURN] += payback
         o[tk.O_REWARD] = reward + payback
         o[tk.O_COST] = cost
@@ -191,7 +178,7 @@ def _env_step_one(e, P, Pe, X, XI, obs, fm, fo, tkk):
     o[tk.O_TEMPERATURE_C] = T1 - KELVIN_OFFSET
     observe_1(T1, xi1, x[X_Q], x[X_Q + 1], x[X_Q + 2], x[X_QD], x[X_QD + 1], x[X_QD + 2], bi[tk.I_PHASE],
               x[X_BOOK + tk.B_T_PHASE], tkk, fm, F, obs[e])
-    if markov:
+    if stp.markov_observation:
         observe_markov_1(x[X_THV], x[X_THV + 1], x[X_THV + 2], bi[tk.I_CYCLE], bi[tk.I_EP_STEPS], tkk, obs[e])
     return status
 
@@ -217,18 +204,18 @@ def env_step(P, Pe, X, XI, obs):
     """
     if not _actions_finite(X):
         return BAD_ACTION
-    fm, fo, tkk = _unpack(P)
+    fm, fo, tkk, stp = _shared_params(P)
     status = OK
     for e in range(X.shape[0]):
-        if _env_step_one(e, P, Pe, X, XI, obs, fm, fo, tkk) != OK:
+        if _env_step_one(e, Pe, X, XI, obs, fm, fo, tkk, stp) != OK:
             status = NON_FINITE
     return status
 
 
 @njit
 def _env_step_at(e, P, Pe, X, XI, obs):
-    fm, fo, tkk = _unpack(P)
-    return _env_step_one(e, P, Pe, X, XI, obs, fm, fo, tkk)
+    fm, fo, tkk, stp = _shared_params(P)
+    return _env_step_one(e, Pe, X, XI, obs, fm, fo, tkk, stp)
 
 
 @njit_parallel
@@ -250,13 +237,13 @@ def env_step_parallel(P, Pe, X, XI, obs):
 @njit
 def env_observe(P, Pe, X, XI, idx, obs):
     """The observation of envs ``idx`` (after a reset) into ``obs[idx]``."""
-    fm, fo, tkk = _unpack(P)
+    fm, fo, tkk, stp = _shared_params(P)
     for e in idx:
         x = X[e]
         observe_1(x[X_T], x[X_XI], x[X_Q], x[X_Q + 1], x[X_Q + 2], x[X_QD], x[X_QD + 1], x[X_QD + 2],
                   XI[e, tk.I_PHASE], x[X_BOOK + tk.B_T_PHASE], tkk, fm,
                   force_1(x[X_XI], x[X_Q], x[X_Q + 1], x[X_Q + 2], fm, fo), obs[e])
-        if P[P_FLAGS + 7] > 0.5:
+        if stp.markov_observation:
             observe_markov_1(x[X_THV], x[X_THV + 1], x[X_THV + 2], XI[e, tk.I_CYCLE], XI[e, tk.I_EP_STEPS], tkk,
                              obs[e])
 
@@ -293,14 +280,19 @@ def views(buf: Buffers) -> tuple[S.State, tk.Book]:
     return state, tk.book_views(X[:, X_BOOK:X_ACTION], buf.XI)
 
 
+_NEW_BOOK = tk.book_rows(tk.new_book(1, np.zeros(1)))  # a new book's rows (peak_T: the initial T_K)
+
+
 def put_envs(buf: Buffers, idx, state: S.State) -> None:
-    """Write a fresh state (batch len(idx)) and a new book into envs ``idx``."""
-    st = views(buf)[0]
-    for name in S.State._fields:
-        getattr(st, name)[idx] = np.asarray(getattr(state, name), dtype=float).reshape(getattr(st, name)[idx].shape)
-    bf, bi = tk.book_rows(tk.new_book(len(idx), np.asarray(state.T_K, dtype=float).reshape(-1)))
-    buf.X[idx, X_BOOK:X_ACTION] = bf
-    buf.XI[idx] = bi
+    """Write a fresh state (batch len(idx)) and a new book (:func:`task.new_book`) into envs ``idx``."""
+    X = buf.X
+    n = len(idx)
+    for name, size in STATE_SIZES.items():
+        at = _STATE_AT[name]
+        X[idx, at:at + size] = np.asarray(getattr(state, name), dtype=float).reshape(n, size)
+    X[idx, X_BOOK:X_ACTION] = _NEW_BOOK[0]
+    X[idx, X_BOOK + tk.B_PEAK_T] = np.asarray(state.T_K, dtype=float).reshape(n)
+    buf.XI[idx] = _NEW_BOOK[1]
 
 
 def non_finite_error() -> FloatingPointError:

@@ -100,7 +100,7 @@ def observe_markov_1(thv0, thv1, thv2, cycle, ep_steps, tkk, out):
 @njit
 def force_1(xi, q0, q1, q2, fm, fo):
     """The tendon force of a finger state (the compliant law of :func:`system.tendon_1`)."""
-    return S.tendon_1(fg.excursion_1(q0, q1 - q0, q2 - q1, fm.r), xi, fo)[0]
+    return S.tendon_1(fg.excursion_1(q0, q1 - q0, q2 - q1, fm.r_m), xi, fo)[0]
 
 
 @njit
@@ -111,7 +111,7 @@ def observe_1(T, xi, q0, q1, q2, v0, v1, v2, phase, t_phase, tkk, fm, F, out):
     solve, not done twice)."""
     th1 = q1 - q0
     th2 = q2 - q1
-    ex = fg.excursion_1(q0, th1, th2, fm.r)
+    ex = fg.excursion_1(q0, th1, th2, fm.r_m)
     _put(out, 0, T - KELVIN_OFFSET)
     _put(out, 1, xi)
     _put(out, 2, q0)

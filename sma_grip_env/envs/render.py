@@ -46,12 +46,13 @@ class FingerRenderer:
         ax.set_xticks([])
         ax.set_yticks([])
         H = task.model.params.finger.H_m * 1e3
-        ax.add_patch(_rect(0, -H / 2, fm.x1 * 1e3, H, "#888888"))           # base link 0
+        ax.add_patch(_rect(0, -H / 2, fm.joint1_x_m * 1e3, H, "#888888"))   # base link 0
         ax.plot(pts[:, 0], pts[:, 1], "-", color="#3060a0", lw=H * 0.9, solid_capstyle="round", alpha=0.8)
         ax.plot(pts[:, 0], pts[:, 1], "o", color="k", ms=3)
         # tendon from the tip along the finger to the coil mount at the left
         mount_x = -delta_mm * 0.5
-        ax.plot([pts[-1, 0], fm.x1 * 1e3, 0, mount_x], [pts[-1, 1], H * 0.4, H * 0.4, H * 0.4], "-", color="#444", lw=1)
+        ax.plot([pts[-1, 0], fm.joint1_x_m * 1e3, 0, mount_x], [pts[-1, 1], H * 0.4, H * 0.4, H * 0.4], "-",
+                color="#444", lw=1)
         # coil drawn as a zig-zag between the mount and the fixed anchor, coloured by T
         Tmin, Tmax = task.model.params.thermal.T_amb_K - KELVIN_OFFSET, task.T_max_K - KELVIN_OFFSET + 20
         colour = self.cmap(np.clip((T_C - Tmin) / (Tmax - Tmin), 0, 1) * 0.85 + 0.1)

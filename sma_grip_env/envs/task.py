@@ -74,7 +74,11 @@ class RewardWeights:
 class Randomization:
     """Per-reset ranges (low, high) of the uncertain parameters; ``enabled`` False = off.
 
-    Multipliers act on the preset's value; offsets are added (kelvin).
+    Multipliers act on the preset's value; offsets are added (kelvin). One knob, one
+    meaning: ``convection_scale`` multiplies ``thermal.convection_scale`` (the multiplier on
+    the convection coefficient, whichever the law), ``resistance_scale`` the three
+    resistances (R_ohm and both resistivities), ``T_amb_offset_K`` shifts T_amb_K and
+    ``transformation_offset_K`` all four transformation temperatures.
     """
 
     enabled: bool = False
@@ -244,11 +248,14 @@ def _preset_label(pre: Preset) -> str:
     return f"preset {pre.name!r}" + (f" (overrides: {', '.join(mine)})" if mine else "")
 
 
+def draw(rnd: Randomization, rng: np.random.Generator) -> dict[str, float]:
+    """One draw of the randomized values (:data:`RANDOMIZED`, in that order, uniform in their ranges)."""
+    return {name: float(rng.uniform(*getattr(rnd, name))) for name in RANDOMIZED}
+
+
 def sample_preset(base: Preset, rnd: Randomization, rng: np.random.Generator) -> tuple[Preset, dict[str, float]]:
     """Draw one randomized preset (validated like any preset) and the sampled values."""
-    u = lambda lo_hi: float(rng.uniform(*lo_hi))  # noqa: E731
-    s = {"convection_scale": u(rnd.convection_scale), "resistance_scale": u(rnd.resistance_scale),
-         "T_amb_offset_K": u(rnd.T_amb_offset_K), "transformation_offset_K": u(rnd.transformation_offset_K)}
+    s = draw(rnd, rng)
     return randomized_preset(base, s), s
 
 
@@ -266,20 +273,26 @@ def check_randomization(base: Preset, rnd: Randomization) -> None:
 _RANDOMIZED = Source("domain randomization", "assumed", "drawn at reset from TaskConfig.randomization")
 
 
+def randomized_values(th, kin, s: dict[str, float]) -> tuple[dict[str, float], dict[str, float]]:
+    """The thermal and kinetics parameter values of the draw ``s`` on the blocks ``th``,
+    ``kin`` (the one definition of what each knob changes, :class:`Randomization`)."""
+    d = s["transformation_offset_K"]
+    thv = {"convection_scale": th.convection_scale * s["convection_scale"],  # on either convection law
+           "R_ohm": th.R_ohm * s["resistance_scale"],
+           "resistivity_M_ohm_m": th.resistivity_M_ohm_m * s["resistance_scale"],
+           "resistivity_A_ohm_m": th.resistivity_A_ohm_m * s["resistance_scale"],
+           "T_amb_K": th.T_amb_K + s["T_amb_offset_K"]}
+    kinv = {"As_K": kin.As_K + d, "Af_K": kin.Af_K + d, "Ms_K": kin.Ms_K + d, "Mf_K": kin.Mf_K + d}
+    return thv, kinv
+
+
 def randomized_preset(base: Preset, s: dict[str, float]) -> Preset:
     """The preset with the randomized values ``s`` (see :class:`Randomization`) applied.
 
     Built with ``dataclasses.replace`` (the blocks' own checks run on every draw, as for any
     preset) rather than :func:`override`, whose key checks a draw of known keys does not need."""
     th, kin = base.params.thermal, base.params.kinetics
-    d = s["transformation_offset_K"]
-    thv = {"convection_scale": th.convection_scale * s["convection_scale"],
-           "h_W_m2K": th.h_W_m2K * s["convection_scale"],
-           "R_ohm": th.R_ohm * s["resistance_scale"],
-           "resistivity_M_ohm_m": th.resistivity_M_ohm_m * s["resistance_scale"],
-           "resistivity_A_ohm_m": th.resistivity_A_ohm_m * s["resistance_scale"],
-           "T_amb_K": th.T_amb_K + s["T_amb_offset_K"]}
-    kinv = {"As_K": kin.As_K + d, "Af_K": kin.Af_K + d, "Ms_K": kin.Ms_K + d, "Mf_K": kin.Mf_K + d}
+    thv, kinv = randomized_values(th, kin, s)
     params = dataclasses.replace(base.params, thermal=dataclasses.replace(th, **thv),
                                  kinetics=dataclasses.replace(kin, **kinv))
     sources = {**base.sources, **{f"thermal.{k}": _RANDOMIZED for k in thv},
@@ -344,14 +357,15 @@ class TaskK(NamedTuple):
     max_episode_s: float
     dt_s: float
     I_max_A: float
-    w_time: float
-    w_overheat: float
-    w_not_held: float
-    w_energy: float
-    w_shaping: float
-    w_shaping_thermal: float
-    w_damage: float
-    w_shaping_gamma: float
+    # the reward weights: reward.<key> of RewardWeights, with the unit each is applied per (advance_1)
+    reward_time_per_s: float               # reward.time: per second of an unfinished episode
+    reward_overheat_per_s_per_10K: float   # reward.overheat: per second per 10 K above T_max
+    reward_not_held_per_s: float           # reward.not_held: per second holding below the hold threshold
+    reward_energy_per_J: float             # reward.energy: per joule of Joule heat
+    reward_shaping: float                  # reward.shaping: weight of the closure potential (unitless)
+    reward_shaping_thermal: float          # reward.shaping_thermal: weight of the warmth potential (unitless)
+    reward_damage: float                   # reward.damage: one-off, when the damage temperature ends the episode
+    reward_shaping_gamma: float            # reward.shaping_gamma: the agent's discount (1.0 when None)
 
 
 def task_k(task: Task, dt: float | None = None) -> TaskK:
@@ -395,8 +409,8 @@ def potential_1(phase, cycle, excursion_m, T_K, tkk):
     """Shaping potential phi of one env (see :func:`potential`)."""
     p = min(max(progress_1(excursion_m, tkk), -0.5), 1.5)
     warm = min(max((T_K - tkk.warm_from_K) / (tkk.warm_to_K - tkk.warm_from_K), 0.0), 1.0)
-    u = tkk.w_shaping * p + tkk.w_shaping_thermal * warm
-    C = 2.0 * (tkk.w_shaping + tkk.w_shaping_thermal)
+    u = tkk.reward_shaping * p + tkk.reward_shaping_thermal * warm
+    C = 2.0 * (tkk.reward_shaping + tkk.reward_shaping_thermal)
     if phase == DONE:
         return C * (tkk.n_cycles + 1.0)
     base = C * cycle
@@ -482,11 +496,12 @@ def advance_1(tkk, bf, bi, ex_prev, T_prev, ex, F, T, joule, out):
     damaged = T > tkk.T_damage_K
     phi0 = potential_1(phase, cycle0, ex_prev, T_prev, tkk)
     phi1 = potential_1(new_phase, cycle, ex, T, tkk)
-    reward = -(tkk.w_time * dt
-               + tkk.w_overheat * dt * max(T - tkk.T_max_K, 0.0) / 10.0
-               + tkk.w_not_held * dt * (1.0 if holding and not closed_now else 0.0)
-               + tkk.w_energy * joule)
-    reward = reward + (tkk.w_shaping_gamma * phi1 - phi0) - (tkk.w_damage + tkk.w_time * tkk.max_episode_s) * (1.0 if damaged else 0.0)
+    reward = -(tkk.reward_time_per_s * dt
+               + tkk.reward_overheat_per_s_per_10K * dt * max(T - tkk.T_max_K, 0.0) / 10.0
+               + tkk.reward_not_held_per_s * dt * (1.0 if holding and not closed_now else 0.0)
+               + tkk.reward_energy_per_J * joule)
+    reward = reward + (tkk.reward_shaping_gamma * phi1 - phi0) \
+        - (tkk.reward_damage + tkk.reward_time_per_s * tkk.max_episode_s) * (1.0 if damaged else 0.0)
     if not active:
         reward = 0.0
 

@@ -33,11 +33,12 @@ from gymnasium.vector.utils import batch_space
 
 from .. import system as S
 from ..params import KELVIN_OFFSET
+from . import core
 from . import kernel as K
 from . import task as tk
 from .observation import obs_bounds
 
-class SMAGripVectorEnv(VectorEnv):
+class SMAGripVectorEnv(core.BufferViews, VectorEnv):
     """Batched SMAGrip (see :class:`~sma_grip_env.envs.grip_env.SMAGripEnv` for the task)."""
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 50, "autoreset_mode": AutoresetMode.SAME_STEP}
@@ -62,36 +63,36 @@ class SMAGripVectorEnv(VectorEnv):
         self.single_observation_space = spaces.Box(*obs_bounds(self.config.markov_observation), dtype=np.float32)
         self.observation_space = batch_space(self.single_observation_space, num_envs)
         self._rngs = [seeding.np_random(None)[0] for _ in range(num_envs)]
-        self._presets = [self.base_task.preset] * num_envs
+        self._core = core.make_params(self.base_task)
         self._sampled: list[dict[str, float]] = [{} for _ in range(num_envs)]
+        self._presets: list = [self.base_task.preset] * num_envs   # None: randomized, built when asked
         self.state: S.State | None = None   # views into the compiled step's buffers (updated in place)
         self.book: tk.Book | None = None
         self.last_current_A = np.zeros(num_envs)
         self._renderer = None
         self._buf = K.new_buffers(num_envs, self.config.markov_observation)
-        self._P = K.pack_shared(self.base_task)
-        self._nominal_row = K.pack_env(self.base_task.model.thermal, self.base_task.model.kinetics)
-        self._Pe = self._nominal_row.copy()
+        self._views = K.views(self._buf)   # State / Book views of the buffers (follow every step)
+        self._Pe = self._core.nominal_set   # (kernel.ENV rows, 1 or num_envs): the envs' parameter sets
 
     @property
     def presets(self) -> tuple:
         """The parameter set (Preset) of every sub-env for its current episode (randomized
-        ones differ from ``base_task.preset``)."""
+        ones differ from ``base_task.preset``; built when asked)."""
+        for i, pre in enumerate(self._presets):
+            if pre is None:
+                self._presets[i] = tk.randomized_preset(self.base_task.preset, self._sampled[i])
         return tuple(self._presets)
 
     # ------------------------------------------------------------------ helpers
-    def _model_for(self, idx) -> S.Model:
-        presets = [self._presets[i] for i in idx]
-        if all(p is self.base_task.preset for p in presets):
-            return self.base_task.model
-        return S.with_parameter_sets(self.base_task.model, [p.params for p in presets])
-
     @property
     def task(self) -> tk.Task:
         """The task with every sub-env's parameter set (built when asked: a reset of one env
         does not rebuild the others')."""
         if self._task is None:
-            self._task = self.base_task._replace(model=self._model_for(range(self.num_envs)))
+            presets = self.presets
+            model = self.base_task.model if all(p is self.base_task.preset for p in presets) else \
+                S.with_parameter_sets(self.base_task.model, [p.params for p in presets])
+            self._task = self.base_task._replace(model=model)
         return self._task
 
     def _reset_envs(self, idx: np.ndarray, options: dict[str, Any]) -> None:
@@ -100,27 +101,19 @@ class SMAGripVectorEnv(VectorEnv):
         T0_C = options.pop("initial_temperature_C", None)
         if options:
             raise ValueError(f"unknown reset option(s): {', '.join(sorted(options))}")
-        for i in idx:
-            if self.config.randomization.enabled if randomize is None else bool(randomize):
-                self._presets[i], self._sampled[i] = tk.sample_preset(
-                    self.base_task.preset, self.config.randomization, self._rngs[i])
-            else:
-                self._presets[i], self._sampled[i] = self.base_task.preset, {}
-        self._task = None
-        sub = self._model_for(idx)
+        randomize = self.config.randomization.enabled if randomize is None else bool(randomize)
         T0 = None if T0_C is None else float(T0_C) + KELVIN_OFFSET
-        K.put_envs(self._buf, idx, S.initial_state(sub, (len(idx),), T_K=T0))
-        if all(p is self.base_task.preset for p in self._presets):
-            self._Pe = self._nominal_row
-        else:
-            if self._Pe is self._nominal_row or self._Pe.shape[0] != self.num_envs:
-                self._Pe = np.repeat(self._nominal_row, self.num_envs, axis=0)
-            self._Pe[idx] = K.pack_env(sub.thermal, sub.kinetics)
-        self.state, self.book = K.views(self._buf)
+        if randomize and self._Pe is self._core.nominal_set:
+            self._Pe = np.repeat(self._core.nominal_set, self.num_envs, axis=1)
+        sampled = core.reset_envs(self._core, self._buf, self._Pe, idx, [self._rngs[i] for i in idx], randomize, T0)
+        for i, s in zip(idx, sampled):
+            self._sampled[i] = s
+            self._presets[i] = None if s else self.base_task.preset
+        if self._Pe is not self._core.nominal_set and not any(self._sampled):
+            self._Pe = self._core.nominal_set
+        self._task = None
+        self.state, self.book = self._views
         self.last_current_A[idx] = 0.0
-
-    def _observe(self, idx) -> None:
-        K.env_observe(self._P, self._Pe, self._buf.X, self._buf.XI, np.asarray(idx, dtype=np.int64), self._buf.obs)
 
     # ------------------------------------------------------------------ API
     def reset(self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None):
@@ -136,9 +129,7 @@ class SMAGripVectorEnv(VectorEnv):
         for i, s in enumerate(seeds):
             if s is not None or self.state is None:
                 self._rngs[i] = seeding.np_random(s)[0]
-        idx = np.arange(self.num_envs)
-        self._reset_envs(idx, options or {})
-        self._observe(idx)
+        self._reset_envs(np.arange(self.num_envs), options or {})
         infos: dict[str, Any] = {}
         for i in range(self.num_envs):
             if self._sampled[i]:
@@ -150,7 +141,7 @@ class SMAGripVectorEnv(VectorEnv):
             raise RuntimeError("call reset() before step()")
         buf = self._buf
         buf.action[:] = K.real_actions(actions, self.num_envs)
-        status = (K.env_step_parallel if self.parallel else K.env_step)(self._P, self._Pe, buf.X, buf.XI, buf.obs)
+        status = core.transition(self._core, self._Pe, buf, self.parallel)
         if status:
             if status == K.BAD_ACTION:
                 raise ValueError(f"action must be finite, got {np.asarray(actions).tolist()}")
@@ -170,24 +161,11 @@ class SMAGripVectorEnv(VectorEnv):
             finals = {i: tk.step_info(self.book, out[i].tolist(), i, True) for i in done}
             final_obs = obs[done].copy()
             self._reset_envs(done, {})
-            self._observe(done)
             obs[done] = buf.obs[done]
             for j, i in enumerate(done):
                 extra = {"sampled_parameters": dict(self._sampled[i])} if self._sampled[i] else {}
                 infos = self._add_info(infos, {"final_obs": final_obs[j], "final_info": finals[i], **extra}, i)
         return obs, out[:, tk.O_REWARD].copy(), terminated, truncated, infos
-
-    def __getstate__(self):
-        d = dict(self.__dict__)
-        d["state"] = d["book"] = None  # views into _buf: rebuilt on unpickling
-        d["_had_state"] = self.state is not None
-        return d
-
-    def __setstate__(self, d):
-        had = d.pop("_had_state", False)
-        self.__dict__.update(d)
-        if had:
-            self.state, self.book = K.views(self._buf)
 
     def render(self):
         if self.render_mode != "rgb_array":

@@ -17,6 +17,7 @@ steppers overwrite them in place (e.g. never return ``y`` itself or a cached mat
 
 from __future__ import annotations
 
+import enum
 import math
 
 import numpy as np
@@ -25,6 +26,10 @@ from ..physics._jit import njit, njit_inline
 
 ROS2_GAMMA = 1.0 + 1.0 / math.sqrt(2.0)
 METHODS = {"ros2": 0, "implicit_euler": 1, "rk4": 2, "euler": 3}
+Integrator = enum.IntEnum("Integrator", METHODS)
+"""A finger integrator by name (``Integrator.ros2``, ``Integrator[scene.integrator]``): what
+:func:`step_by_method` dispatches on. Compiled callers get the member from Python or as a
+global, so every caller shares one numba type for it."""
 
 
 @njit
@@ -155,11 +160,11 @@ def implicit_euler_step(f, jac, dfdt, t, y, h, args):
 
 @njit_inline
 def step_by_method(method, f, jac, dfdt, t, y, h, args):
-    """Dispatch on a method id of :data:`METHODS`."""
-    if method == 0:
+    """Dispatch on an :class:`Integrator`."""
+    if method == Integrator.ros2:
         return ros2_step(f, jac, dfdt, t, y, h, args)
-    if method == 1:
+    if method == Integrator.implicit_euler:
         return implicit_euler_step(f, jac, dfdt, t, y, h, args)
-    if method == 2:
+    if method == Integrator.rk4:
         return rk4_step(f, jac, dfdt, t, y, h, args)
     return euler_step(f, jac, dfdt, t, y, h, args)

@@ -72,7 +72,7 @@ THERMAL: dict[str, Limit] = {
     "h_W_m2K": Limit(0.1, 1e4, "convection coefficient: still air ~5-30, forced air to ~500, liquids to ~1e4 "
                      "(Table 4.2: 100)", lo_open=False, unit="W/(m^2 K)"),
     "convection": Limit(kind="choice", choices=("constant", "churchill_chu"), why="convection model (docs §3.1)"),
-    "convection_scale": Limit(0.1, 10.0, "multiplier on Churchill-Chu (fit range 0.5-1.5)"),
+    "convection_scale": Limit(0.1, 10.0, "multiplier on the convection coefficient (fit range 0.5-1.5)"),
     "emissivity": Limit(0.0, 1.0, "a grey body: 0 (no radiation) to 1"),
     "resistance": Limit(kind="choice", choices=("constant", "phase"), why="resistance model (docs §3.1)"),
     "R_ohm": Limit(0.01, 1000.0, "wire resistance (Table 4.2: 3.8 ohm)", unit="ohm"),

@@ -117,7 +117,7 @@ THESIS_SOURCES: dict[str, Source] = {
     "thermal.c_J_kgK": T("Table 4.2", _TH),
     "thermal.h_W_m2K": T("Table 4.2", _TH),
     "thermal.convection": T("section 4.2, constant h", _TH),
-    "thermal.convection_scale": T("unused with constant h", "assumed"),
+    "thermal.convection_scale": T("no correction of the constant h", "assumed"),
     "thermal.emissivity": T("section 4.2: convection only", _TH),
     "thermal.resistance": T("section 4.3.1: static resistance", _TH),
     "thermal.R_ohm": T("Table 4.2", _TH),

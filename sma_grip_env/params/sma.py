@@ -61,7 +61,8 @@ class ThermalParams:
     c_J_kgK: float = param("NiTi specific heat (Table 4.2)")
     h_W_m2K: float = param("convection coefficient used when convection='constant' (Table 4.2)")
     convection: str = param("'constant' (h_W_m2K) or 'churchill_chu' (natural convection, horizontal cylinder)")
-    convection_scale: float = param("multiplier on the Churchill-Chu coefficient (coil shielding, drafts)", default=1.0)
+    convection_scale: float = param("multiplier on the convection coefficient of either law, h_W_m2K or "
+                                     "Churchill-Chu (coil shielding, drafts; domain randomization)", default=1.0)
     emissivity: float = param("wire emissivity for radiation to ambient (0 = no radiation)", default=0.0)
     resistance: str = param("'constant' (R_ohm) or 'phase' (resistivity mixed by austenite fraction)", default="constant")
     R_ohm: float = param("constant wire resistance (Table 4.2)", default=3.8)

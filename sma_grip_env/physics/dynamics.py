@@ -38,8 +38,9 @@ def _solve3(M, b0, b1, b2):
 def _contact_1(theta, theta_dot, i, fm):
     """Contact torque of joint i with its stiffness-proportional damping (Rayleigh beta on
     the stop's tangent stiffness: dissipative only; docs/model.md §2.10)."""
-    tc, kc = fg.contact_torque_1(theta, fm.theta_c[i], fm.k_c, fm.w_c)
-    return tc + fm.beta_c * kc * theta_dot
+    tc, kc = fg.contact_torque_1(theta, fm.contact_angle_rad[i], fm.contact_stiffness_Nm_per_rad,
+                                 fm.contact_smoothing_rad)
+    return tc + fm.beta_rayleigh_s * kc * theta_dot
 
 
 @njit
@@ -48,24 +49,24 @@ def finger_rhs(t, y, xi_a, xi_b, t_a, h, fm, fo, coriolis, relax):
 
     M(q) q'' = A^T tau - K_abs q - B q' - g(q) - c(q, q'), tau = r F - K_relax (theta - theta_v)
     - tau_c(theta, theta') (the contact stops, :func:`_contact_1`);
-    theta_v' = (theta - theta_v) / tau_relax, or the Eyring flow law of
+    theta_v' = (theta - theta_v) / relax_time_s, or the Eyring flow law of
     :func:`physics.finger.maxwell_rate_1` when the preset sets a flow angle.
     """
     xi = xi_a + (t - t_a) / h * (xi_b - xi_a)
     q0, q1, q2 = y[0], y[1], y[2]
     v0, v1, v2 = y[3], y[4], y[5]
     th0, th1, th2 = q0, q1 - q0, q2 - q1
-    F = td.tendon_1(fg.excursion_1(th0, th1, th2, fm.r), xi, fo)[0]
-    t0, t1, t2 = fm.r[0] * F, fm.r[1] * F, fm.r[2] * F
+    F = td.tendon_1(fg.excursion_1(th0, th1, th2, fm.r_m), xi, fo)[0]
+    t0, t1, t2 = fm.r_m[0] * F, fm.r_m[1] * F, fm.r_m[2] * F
     if relax:
-        t0 -= fm.K_relax[0] * (th0 - y[6])
-        t1 -= fm.K_relax[1] * (th1 - y[7])
-        t2 -= fm.K_relax[2] * (th2 - y[8])
-    if fm.k_c > 0.0:
+        t0 -= fm.K_relax_Nm_per_rad[0] * (th0 - y[6])
+        t1 -= fm.K_relax_Nm_per_rad[1] * (th1 - y[7])
+        t2 -= fm.K_relax_Nm_per_rad[2] * (th2 - y[8])
+    if fm.contact_stiffness_Nm_per_rad > 0.0:
         t0 -= _contact_1(th0, v0, 0, fm)
         t1 -= _contact_1(th1, v1 - v0, 1, fm)
         t2 -= _contact_1(th2, v2 - v1, 2, fm)
-    Ka, Bd = fm.K_abs, fm.B
+    Ka, Bd = fm.K_abs_Nm_per_rad, fm.B_Nms_per_rad
     g0, g1, g2 = fg.gravity_entries(q0, q1, q2, fm)
     r0 = t0 - t1 - (Ka[0][0] * q0 + Ka[0][1] * q1 + Ka[0][2] * q2) - (Bd[0][0] * v0 + Bd[0][1] * v1 + Bd[0][2] * v2) \
         - g0
@@ -83,14 +84,14 @@ def finger_rhs(t, y, xi_a, xi_b, t_a, h, fm, fo, coriolis, relax):
     out[0], out[1], out[2] = v0, v1, v2
     out[3], out[4], out[5] = a0, a1, a2
     if relax:
-        if fm.flow_angle > 0.0:
-            out[6] = fg.maxwell_rate_1(th0 - y[6], fm.tau_relax, fm.flow_angle)[0]
-            out[7] = fg.maxwell_rate_1(th1 - y[7], fm.tau_relax, fm.flow_angle)[0]
-            out[8] = fg.maxwell_rate_1(th2 - y[8], fm.tau_relax, fm.flow_angle)[0]
+        if fm.relax_flow_angle_rad > 0.0:
+            out[6] = fg.maxwell_rate_1(th0 - y[6], fm.relax_time_s, fm.relax_flow_angle_rad)[0]
+            out[7] = fg.maxwell_rate_1(th1 - y[7], fm.relax_time_s, fm.relax_flow_angle_rad)[0]
+            out[8] = fg.maxwell_rate_1(th2 - y[8], fm.relax_time_s, fm.relax_flow_angle_rad)[0]
         else:
-            out[6] = (th0 - y[6]) / fm.tau_relax
-            out[7] = (th1 - y[7]) / fm.tau_relax
-            out[8] = (th2 - y[8]) / fm.tau_relax
+            out[6] = (th0 - y[6]) / fm.relax_time_s
+            out[7] = (th1 - y[7]) / fm.relax_time_s
+            out[8] = (th2 - y[8]) / fm.relax_time_s
     return out
 
 
@@ -114,19 +115,20 @@ def finger_jac(t, y, xi_a, xi_b, t_a, h, fm, fo, coriolis, relax):
     xi = xi_a + (t - t_a) / h * (xi_b - xi_a)
     n = y.shape[0]
     q = y[0:3]
-    dF = -td.tendon_1(fg.excursion_1(q[0], q[1] - q[0], q[2] - q[1], fm.r), xi, fo)[1]
-    sv = (fm.r[0] - fm.r[1], fm.r[1] - fm.r[2], fm.r[2])
-    Kr = fm.K_relax
-    if fm.k_c > 0.0:
+    dF = -td.tendon_1(fg.excursion_1(q[0], q[1] - q[0], q[2] - q[1], fm.r_m), xi, fo)[1]
+    sv = (fm.r_m[0] - fm.r_m[1], fm.r_m[1] - fm.r_m[2], fm.r_m[2])
+    Kr = fm.K_relax_Nm_per_rad
+    if fm.contact_stiffness_Nm_per_rad > 0.0:
         # the stops' tangent stiffness adds to the Maxwell branch's place in Kq (same A^T diag A
-        # shape); their damping beta_c k_c to B below
-        kc0 = fg.contact_torque_1(q[0], fm.theta_c[0], fm.k_c, fm.w_c)[1]
-        kc1 = fg.contact_torque_1(q[1] - q[0], fm.theta_c[1], fm.k_c, fm.w_c)[1]
-        kc2 = fg.contact_torque_1(q[2] - q[1], fm.theta_c[2], fm.k_c, fm.w_c)[1]
+        # shape); their damping beta k_c' to B below
+        thc, k_c, w_c = fm.contact_angle_rad, fm.contact_stiffness_Nm_per_rad, fm.contact_smoothing_rad
+        kc0 = fg.contact_torque_1(q[0], thc[0], k_c, w_c)[1]
+        kc1 = fg.contact_torque_1(q[1] - q[0], thc[1], k_c, w_c)[1]
+        kc2 = fg.contact_torque_1(q[2] - q[1], thc[2], k_c, w_c)[1]
     else:
         kc0 = kc1 = kc2 = 0.0
     Kc = (kc0, kc1, kc2)
-    Ka = fm.K_abs
+    Ka = fm.K_abs_Nm_per_rad
     # Kq = K_abs + dF s s^T + A^T diag(Kr) A, the last tridiagonal:
     # (Kr0 + Kr1, -Kr1, 0; -Kr1, Kr1 + Kr2, -Kr2; 0, -Kr2, Kr2)
     Kq = ((Ka[0][0] + dF * sv[0] * sv[0]) + (Kr[0] + Kr[1]), (Ka[0][1] + dF * sv[0] * sv[1]) - Kr[1],
@@ -135,11 +137,11 @@ def finger_jac(t, y, xi_a, xi_b, t_a, h, fm, fo, coriolis, relax):
           (Ka[1][2] + dF * sv[1] * sv[2]) - Kr[2],
           Ka[2][0] + dF * sv[2] * sv[0], (Ka[2][1] + dF * sv[2] * sv[1]) - Kr[2],
           (Ka[2][2] + dF * sv[2] * sv[2]) + Kr[2])
-    B0 = fm.B
+    B0 = fm.B_Nms_per_rad
     Bd = (B0[0][0], B0[0][1], B0[0][2], B0[1][0], B0[1][1], B0[1][2], B0[2][0], B0[2][1], B0[2][2])
-    if fm.k_c > 0.0:
+    if fm.contact_stiffness_Nm_per_rad > 0.0:
         Kq = _add_tridiag(Kq, Kc, 1.0)
-        Bd = _add_tridiag(Bd, Kc, fm.beta_c)
+        Bd = _add_tridiag(Bd, Kc, fm.beta_rayleigh_s)
     Minv = fg.inv3_entries(fg.mass_matrix_entries(q[0], q[1], q[2], fm))
     J = np.zeros((n, n))
     for i in range(3):
@@ -159,13 +161,13 @@ def finger_jac(t, y, xi_a, xi_b, t_a, h, fm, fo, coriolis, relax):
             J[3 + i, 7] = -Minv[3 * i] * Kr[1] + Minv[3 * i + 1] * Kr[1]
             J[3 + i, 8] = -Minv[3 * i + 1] * Kr[2] + Minv[3 * i + 2] * Kr[2]
         # theta_v' = g(A q - theta_v), g' = 1 / tau (linear dashpot) or cosh(...) / tau (Eyring)
-        if fm.flow_angle > 0.0:
+        if fm.relax_flow_angle_rad > 0.0:
             th0, th1, th2 = q[0], q[1] - q[0], q[2] - q[1]
-            g0 = fg.maxwell_rate_1(th0 - y[6], fm.tau_relax, fm.flow_angle)[1]
-            g1 = fg.maxwell_rate_1(th1 - y[7], fm.tau_relax, fm.flow_angle)[1]
-            g2 = fg.maxwell_rate_1(th2 - y[8], fm.tau_relax, fm.flow_angle)[1]
+            g0 = fg.maxwell_rate_1(th0 - y[6], fm.relax_time_s, fm.relax_flow_angle_rad)[1]
+            g1 = fg.maxwell_rate_1(th1 - y[7], fm.relax_time_s, fm.relax_flow_angle_rad)[1]
+            g2 = fg.maxwell_rate_1(th2 - y[8], fm.relax_time_s, fm.relax_flow_angle_rad)[1]
         else:
-            g0 = g1 = g2 = 1.0 / fm.tau_relax
+            g0 = g1 = g2 = 1.0 / fm.relax_time_s
         J[6, 0] = g0
         J[7, 0] = -g1
         J[7, 1] = g1
@@ -182,9 +184,9 @@ def finger_dfdt(t, y, xi_a, xi_b, t_a, h, fm, fo, coriolis, relax):
     """Explicit time derivative of :func:`finger_rhs`: (dq''/dxi) (xi_b - xi_a) / h."""
     xi = xi_a + (t - t_a) / h * (xi_b - xi_a)
     q = y[0:3]
-    dF_dxi = td.tendon_1(fg.excursion_1(q[0], q[1] - q[0], q[2] - q[1], fm.r), xi, fo)[2]
+    dF_dxi = td.tendon_1(fg.excursion_1(q[0], q[1] - q[0], q[2] - q[1], fm.r_m), xi, fo)[2]
     dF = dF_dxi * (xi_b - xi_a) / h
     out = np.zeros(y.shape[0])
-    out[3], out[4], out[5] = _solve3(fg.mass_matrix_entries(q[0], q[1], q[2], fm), (fm.r[0] - fm.r[1]) * dF, (fm.r[1] - fm.r[2]) * dF,
-                                     fm.r[2] * dF)
+    out[3], out[4], out[5] = _solve3(fg.mass_matrix_entries(q[0], q[1], q[2], fm), (fm.r_m[0] - fm.r_m[1]) * dF,
+                                     (fm.r_m[1] - fm.r_m[2]) * dF, fm.r_m[2] * dF)
     return out

@@ -23,36 +23,46 @@ Everything broadcasts over leading batch axes: theta, q, qd have shape (..., 3).
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from typing import Annotated, NamedTuple
 
 import numpy as np
 
 from ._jit import njit, njit_inline
+from .layout import Flat
 
 # theta = A q, q = Linv theta
 A_THETA_FROM_Q = np.array([[1.0, 0.0, 0.0], [-1.0, 1.0, 0.0], [0.0, -1.0, 1.0]])
 Q_FROM_THETA = np.array([[1.0, 0.0, 0.0], [1.0, 1.0, 0.0], [1.0, 1.0, 1.0]])
 
 
-class FingerModel(NamedTuple):
-    """Arrays derived once from :class:`~sma_grip_env.params.finger.FingerParams` for the hot path."""
+V3 = Annotated[np.ndarray, (3,)]
+M33 = Annotated[np.ndarray, (3, 3)]
 
-    l: np.ndarray          # PRBM link lengths (3,), m
-    x1: float              # x of joint 1, m
-    K: np.ndarray          # joint stiffnesses (3,), N m/rad
-    r: np.ndarray          # tendon moment arms (3,), m
-    mu: np.ndarray         # (3, 3) mass coupling coefficients, kg m^2
-    J: np.ndarray          # (3,) COM inertias, kg m^2
-    grav: np.ndarray       # (3,) g * sum_i m_i a_ij, N m
-    K_abs: np.ndarray      # (3, 3) eq. 4.28
-    B: np.ndarray          # (3, 3) Rayleigh damping, N m s
-    K_relax: np.ndarray    # (3,) Maxwell-branch stiffnesses of the SLS flexures, N m/rad
-    tau_relax: float       # relaxation time, s
-    flow_angle: float      # Eyring flow angle of the Maxwell dashpot, rad (0 = linear dashpot)
-    theta_c: np.ndarray    # (3,) contact angles L_f,i / (H - t_i), rad (section 2.3 step 4)
-    k_c: float             # contact stiffness, N m/rad (0 = no contact)
-    w_c: float             # smoothing width of the contact onset, rad
-    beta_c: float          # stiffness-proportional damping of the contact, s (Rayleigh beta)
+
+class FingerModel(NamedTuple):
+    """Arrays derived once from :class:`~sma_grip_env.params.finger.FingerParams` for the hot path.
+
+    The one field list of the finger's parameter block (:mod:`~sma_grip_env.physics.layout`:
+    the kernel's packing, unpacking and offsets come from it; :data:`FLAT` is the block alone)."""
+
+    # the finger.* key's name where the value is that parameter (docs/model.md §5.7), else the
+    # FingerParams property's; the equations' symbol in each comment
+    l_m: V3                              # l_i: PRBM link lengths (3,), m
+    joint1_x_m: float                    # x of joint 1, m
+    K_Nm_per_rad: V3                     # K_i: joint stiffnesses (3,), N m/rad
+    r_m: V3                              # r_i: tendon moment arms (3,), m
+    mu_kgm2: M33                         # mu = a^T diag(m) a: mass coupling coefficients (3, 3), kg m^2
+    J_com_kgm2: V3                       # J_i: COM inertias (3,), kg m^2
+    grav_Nm: V3                          # g sum_i m_i a_ij (3,), N m (0 with gravity off)
+    K_abs_Nm_per_rad: M33                # K_abs = A^T diag(K) A (3, 3), N m/rad (eq. 4.28)
+    B_Nms_per_rad: M33                   # B = alpha M(0) + beta K_abs: Rayleigh damping (3, 3), N m s/rad
+    K_relax_Nm_per_rad: V3               # K_r,i = relax_stiffness_ratio K_i: Maxwell-branch stiffnesses (3,), N m/rad
+    relax_time_s: float                  # tau: relaxation time of the Maxwell dashpot, s
+    relax_flow_angle_rad: float          # phi: Eyring flow angle of the Maxwell dashpot, rad (0 = linear dashpot)
+    contact_angle_rad: V3                # theta_c,i = L_f,i / (H - t_i): contact angles (3,), rad (section 2.3 step 4)
+    contact_stiffness_Nm_per_rad: float  # k_c: contact stiffness, N m/rad (0 = no contact)
+    contact_smoothing_rad: float         # w_c: smoothing width of the contact onset, rad
+    beta_rayleigh_s: float               # beta: Rayleigh beta, s (in B, and damping the contact: beta k_c')
 
 
 @njit
@@ -60,33 +70,9 @@ def _t3(a, o):
     return (a[o], a[o + 1], a[o + 2])
 
 
-@njit
-def _t33(a, o):
-    return (_t3(a, o), _t3(a, o + 3), _t3(a, o + 6))
-
-
-@njit
-def scalar_model_from_flat(P, o):
-    """A FingerModel of float tuples (3x3 matrices as row tuples) from the flat layout
-    l, x1, K, r, mu, J, grav, K_abs, B, K_relax, tau_relax, flow_angle starting at P[o].
-
-    The compiled equations index the model as ``fm.r[i]`` and ``fm.mu[j][k]``, so they run
-    on this form and on the array form alike; the tuple form holds no arrays, so passing it
-    through compiled calls costs no reference counting (the hot path uses it)."""
-    return FingerModel(_t3(P, o), P[o + 3], _t3(P, o + 4), _t3(P, o + 7), _t33(P, o + 10), _t3(P, o + 19),
-                       _t3(P, o + 22), _t33(P, o + 25), _t33(P, o + 34), _t3(P, o + 43), P[o + 46], P[o + 47],
-                       _t3(P, o + 48), P[o + 51], P[o + 52], P[o + 53])
-
-
-FLAT_FIELDS = (("l", 3), ("x1", 1), ("K", 3), ("r", 3), ("mu", 9), ("J", 3), ("grav", 3), ("K_abs", 9), ("B", 9),
-               ("K_relax", 3), ("tau_relax", 1), ("flow_angle", 1), ("theta_c", 3), ("k_c", 1), ("w_c", 1),
-               ("beta_c", 1))
-"""The flat layout of :func:`flatten` / :func:`scalar_model_from_flat` (field, length)."""
-
-
-def flatten(fm: FingerModel) -> np.ndarray:
-    """The model's numbers in the :data:`FLAT_FIELDS` layout."""
-    return np.concatenate([np.asarray(getattr(fm, name), dtype=float).reshape(n) for name, n in FLAT_FIELDS])
+FLAT = Flat(FingerModel)
+"""The finger block alone as a float vector (``FLAT.pack(fm)``, ``FLAT.unpack(P)``); the
+compiled kernels read it in its tuple form (:meth:`~sma_grip_env.physics.layout.Flat.compiled_unpack`)."""
 
 
 @njit
@@ -96,11 +82,16 @@ def _t33_2d(a):
 
 @njit
 def scalar_model(fm):
-    """The tuple form of an array FingerModel (see :func:`scalar_model_from_flat`); compiled
-    kernels that receive the array form convert once at entry."""
-    return FingerModel(_t3(fm.l, 0), fm.x1, _t3(fm.K, 0), _t3(fm.r, 0), _t33_2d(fm.mu), _t3(fm.J, 0), _t3(fm.grav, 0),
-                       _t33_2d(fm.K_abs), _t33_2d(fm.B), _t3(fm.K_relax, 0), fm.tau_relax, fm.flow_angle,
-                       _t3(fm.theta_c, 0), fm.k_c, fm.w_c, fm.beta_c)
+    """The tuple form of an array FingerModel (3x3 matrices as row tuples). The compiled
+    equations index the model as ``fm.r_m[i]`` and ``fm.mu_kgm2[j][k]``, so they run on this form
+    and on the array form alike; the tuple form holds no arrays, so passing it through
+    compiled calls costs no reference counting (the hot path uses it; compiled kernels that
+    receive the array form convert once at entry)."""
+    return FingerModel(_t3(fm.l_m, 0), fm.joint1_x_m, _t3(fm.K_Nm_per_rad, 0), _t3(fm.r_m, 0), _t33_2d(fm.mu_kgm2),
+                       _t3(fm.J_com_kgm2, 0), _t3(fm.grav_Nm, 0), _t33_2d(fm.K_abs_Nm_per_rad),
+                       _t33_2d(fm.B_Nms_per_rad), _t3(fm.K_relax_Nm_per_rad, 0), fm.relax_time_s,
+                       fm.relax_flow_angle_rad, _t3(fm.contact_angle_rad, 0), fm.contact_stiffness_Nm_per_rad,
+                       fm.contact_smoothing_rad, fm.beta_rayleigh_s)
 
 
 def build_finger_model(fp, gravity: bool = True) -> FingerModel:
@@ -115,11 +106,12 @@ def build_finger_model(fp, gravity: bool = True) -> FingerModel:
     M0 = mu + np.diag(J)
     B = fp.alpha_rayleigh_per_s * M0 + fp.beta_rayleigh_s * K_abs
     g = fp.g_m_s2 if gravity else 0.0
-    return FingerModel(l=l, x1=fp.joint1_x_m, K=K, r=fp.r_m, mu=mu, J=J, grav=g * (a.T @ m),
-                       K_abs=K_abs, B=B, K_relax=fp.relax_stiffness_ratio * K, tau_relax=fp.relax_time_s,
-                       flow_angle=fp.relax_flow_angle_rad, theta_c=fp.contact_angle_rad,
-                       k_c=float(fp.contact_stiffness_Nm_per_rad), w_c=float(fp.contact_smoothing_rad),
-                       beta_c=float(fp.beta_rayleigh_s))
+    return FingerModel(l_m=l, joint1_x_m=fp.joint1_x_m, K_Nm_per_rad=K, r_m=fp.r_m, mu_kgm2=mu, J_com_kgm2=J,
+                       grav_Nm=g * (a.T @ m), K_abs_Nm_per_rad=K_abs, B_Nms_per_rad=B,
+                       K_relax_Nm_per_rad=fp.relax_stiffness_ratio * K, relax_time_s=fp.relax_time_s,
+                       relax_flow_angle_rad=fp.relax_flow_angle_rad, contact_angle_rad=fp.contact_angle_rad,
+                       contact_stiffness_Nm_per_rad=float(fp.contact_stiffness_Nm_per_rad),
+                       contact_smoothing_rad=float(fp.contact_smoothing_rad), beta_rayleigh_s=float(fp.beta_rayleigh_s))
 
 
 # ---------------------------------------------------------------- kinematics
@@ -135,24 +127,24 @@ def theta_from_q(q):
 def joint_positions(theta, fm: FingerModel):
     """Points (..., 4, 2): joint 1, joint 2, joint 3 and the tip, base frame (eq. 2.5 + offset)."""
     q = q_from_theta(theta)
-    seg = fm.l * np.stack([np.cos(q), np.sin(q)], axis=-1).swapaxes(-1, -2)  # (..., 2, 3)
+    seg = fm.l_m * np.stack([np.cos(q), np.sin(q)], axis=-1).swapaxes(-1, -2)  # (..., 2, 3)
     pts = np.cumsum(seg, axis=-1).swapaxes(-1, -2)                          # (..., 3, 2)
-    origin = np.broadcast_to(np.array([fm.x1, 0.0]), pts.shape[:-2] + (1, 2))
+    origin = np.broadcast_to(np.array([fm.joint1_x_m, 0.0]), pts.shape[:-2] + (1, 2))
     return np.concatenate([origin, origin + pts], axis=-2)
 
 
 def forward_kinematics(theta, fm: FingerModel):
     """Tip pose (Q_x, Q_y, Theta) in the base frame, eq. 2.5 with the joint-1 offset."""
     q = q_from_theta(theta)
-    Qx = fm.x1 + np.sum(fm.l * np.cos(q), axis=-1)
-    Qy = np.sum(fm.l * np.sin(q), axis=-1)
+    Qx = fm.joint1_x_m + np.sum(fm.l_m * np.cos(q), axis=-1)
+    Qy = np.sum(fm.l_m * np.sin(q), axis=-1)
     return np.stack([Qx, Qy, q[..., 2]], axis=-1)
 
 
 def inverse_kinematics(Qx, Qy, Theta, fm: FingerModel):
     """Elbow-up inverse kinematics, eq. 2.14–2.23; raises ValueError if unreachable."""
-    l1, l2, l3 = fm.l
-    Px = np.asarray(Qx) - fm.x1 - l3 * np.cos(Theta)
+    l1, l2, l3 = fm.l_m
+    Px = np.asarray(Qx) - fm.joint1_x_m - l3 * np.cos(Theta)
     Py = np.asarray(Qy) - l3 * np.sin(Theta)
     c2 = (Px**2 + Py**2 - l1**2 - l2**2) / (2 * l1 * l2)
     if np.any(np.abs(c2) > 1):
@@ -167,7 +159,7 @@ def inverse_kinematics(Qx, Qy, Theta, fm: FingerModel):
 def jacobian(theta, fm: FingerModel):
     """Tip Jacobian dQ/dtheta (eq. 2.26) with the PRBM link lengths; shape (..., 3, 3)."""
     q = q_from_theta(theta)
-    ls, lc = fm.l * np.sin(q), fm.l * np.cos(q)
+    ls, lc = fm.l_m * np.sin(q), fm.l_m * np.cos(q)
     # column j sums the links from j onward
     sx = -np.flip(np.cumsum(np.flip(ls, -1), -1), -1)
     cy = np.flip(np.cumsum(np.flip(lc, -1), -1), -1)
@@ -187,7 +179,7 @@ def tendon_excursion(theta, fm: FingerModel):
     """Array form of :func:`excursion_1` (theta of shape (..., 3)): the same expression,
     evaluated by numpy."""
     t = np.asarray(theta, dtype=float)
-    return excursion_1.py_func(t[..., 0], t[..., 1], t[..., 2], np.asarray(fm.r, dtype=float))
+    return excursion_1.py_func(t[..., 0], t[..., 1], t[..., 2], np.asarray(fm.r_m, dtype=float))
 
 
 # ---------------------------------------------------------------- dynamics
@@ -195,7 +187,7 @@ def tendon_excursion(theta, fm: FingerModel):
 def mass_matrix_entries(q0, q1, q2, fm):
     """M(q) of :func:`mass_matrix_1` as a 9-tuple in row order (no array: the hot path
     solves with it directly)."""
-    mu, J = fm.mu, fm.J
+    mu, J = fm.mu_kgm2, fm.J_com_kgm2
     # cos is even (and exactly so in IEEE libms: cos(-x) == cos(x)), so cos(q_k - q_j) = cos(q_j - q_k)
     c01, c02, c12 = math.cos(q0 - q1), math.cos(q0 - q2), math.cos(q1 - q2)
     return (mu[0][0] + J[0], mu[0][1] * c01, mu[0][2] * c02,
@@ -219,7 +211,7 @@ def coriolis_entries(q0, q1, q2, v0, v1, v2, fm):
     """c(q, q') of :func:`coriolis_1` as a 3-tuple: c_j = sum_k mu_jk sin(q_j - q_k) q'_k^2
     written out (sin is odd, exactly so in IEEE libms: sin(q_k - q_j) = -sin(q_j - q_k)).
     The finger ODE subtracts it; :func:`coriolis` is its array form."""
-    mu = fm.mu
+    mu = fm.mu_kgm2
     s01, s02, s12 = math.sin(q0 - q1), math.sin(q0 - q2), math.sin(q1 - q2)
     return (mu[0][1] * s01 * v1 * v1 + mu[0][2] * s02 * v2 * v2,
             -mu[1][0] * s01 * v0 * v0 + mu[1][2] * s12 * v2 * v2,
@@ -229,7 +221,7 @@ def coriolis_entries(q0, q1, q2, v0, v1, v2, fm):
 @njit_inline
 def gravity_entries(q0, q1, q2, fm):
     """g(q) of :func:`gravity_1` as a 3-tuple: g_j = dU_g/dq_j = g cos(q_j) sum_i m_i a_ij."""
-    return fm.grav[0] * math.cos(q0), fm.grav[1] * math.cos(q1), fm.grav[2] * math.cos(q2)
+    return fm.grav_Nm[0] * math.cos(q0), fm.grav_Nm[1] * math.cos(q1), fm.grav_Nm[2] * math.cos(q2)
 
 
 @njit
@@ -289,16 +281,16 @@ def contact_torque_1(theta, theta_c, k_c, w_c):
 def contact_energy(theta, fm: FingerModel):
     """Potential of the contact stops, sum_i U_c(theta_i - theta_c,i) with dU_c/dp = tau_c:
     k_c p^3 / (6 w_c) below w_c, k_c ((p - w_c/2)^2 / 2 + w_c^2 / 24) above."""
-    p = np.maximum(np.asarray(theta) - np.asarray(fm.theta_c), 0.0)
-    k, w = fm.k_c, fm.w_c
+    p = np.maximum(np.asarray(theta) - np.asarray(fm.contact_angle_rad), 0.0)
+    k, w = fm.contact_stiffness_Nm_per_rad, fm.contact_smoothing_rad
     U = np.where(p < w, k * p**3 / (6 * w), k * ((p - w / 2) ** 2 / 2 + w**2 / 24))
     return np.sum(U, axis=-1)
 
 
 def contact_torque(theta, fm: FingerModel):
     """Array form of :func:`contact_torque_1`, shape (..., 3)."""
-    p = np.maximum(np.asarray(theta) - np.asarray(fm.theta_c), 0.0)
-    k, w = fm.k_c, fm.w_c
+    p = np.maximum(np.asarray(theta) - np.asarray(fm.contact_angle_rad), 0.0)
+    k, w = fm.contact_stiffness_Nm_per_rad, fm.contact_smoothing_rad
     return np.where(p < w, k * p**2 / (2 * w), k * (p - w / 2))
 
 
@@ -357,7 +349,7 @@ def gravity_torque(q, fm: FingerModel):
 
 def tendon_generalized_force(F_N, fm: FingerModel):
     """Q = A^T r F: the tendon force's generalized force in absolute coordinates (eq. 4.49)."""
-    return (np.asarray(F_N)[..., None] * fm.r) @ A_THETA_FROM_Q
+    return (np.asarray(F_N)[..., None] * fm.r_m) @ A_THETA_FROM_Q
 
 
 def kinetic_energy(q, qd, fm: FingerModel):
@@ -369,8 +361,8 @@ def potential_energy(q, fm: FingerModel):
     """Elastic (eq. 4.13) plus gravitational (eq. 4.12) energy, plus the contact stops'
     (docs/model.md §2.10); zero at q = 0."""
     theta = theta_from_q(q)
-    U = 0.5 * np.sum(fm.K * theta**2, axis=-1) + np.sum(fm.grav * np.sin(q), axis=-1)
-    return U + contact_energy(theta, fm) if fm.k_c > 0 else U
+    U = 0.5 * np.sum(fm.K_Nm_per_rad * theta**2, axis=-1) + np.sum(fm.grav_Nm * np.sin(q), axis=-1)
+    return U + contact_energy(theta, fm) if fm.contact_stiffness_Nm_per_rad > 0 else U
 
 
 @njit_inline
@@ -402,23 +394,24 @@ def static_equilibrium_status_1(force_fn, fargs, theta0, fm, tol=1e-12, max_iter
         q1 = q0 + theta[1]
         q2 = q1 + theta[2]
         s = gravity_entries(q0, q1, q2, fm)
-        ds = (-fm.grav[0] * math.sin(q0), -fm.grav[1] * math.sin(q1), -fm.grav[2] * math.sin(q2))
-        exc = excursion_1(theta[0], theta[1], theta[2], fm.r)
+        ds = (-fm.grav_Nm[0] * math.sin(q0), -fm.grav_Nm[1] * math.sin(q1), -fm.grav_Nm[2] * math.sin(q2))
+        exc = excursion_1(theta[0], theta[1], theta[2], fm.r_m)
         F, dF = force_fn(exc, *fargs)
         for i in range(3):
             # d U_g / d theta_i = sum_{j >= i} g_j(q_j)
             gi = 0.0
             for j in range(i, 3):
                 gi += s[j]
-            res[i] = fm.K[i] * theta[i] + gi - fm.r[i] * F
+            res[i] = fm.K_Nm_per_rad[i] * theta[i] + gi - fm.r_m[i] * F
             for k in range(3):
                 dg = 0.0
                 for j in range(max(i, k), 3):
                     dg += ds[j]
-                jac[i, k] = dg - fm.r[i] * fm.r[k] * dF
-            jac[i, i] += fm.K[i]
-            if fm.k_c > 0.0:
-                tc, dtc = contact_torque_1(theta[i], fm.theta_c[i], fm.k_c, fm.w_c)
+                jac[i, k] = dg - fm.r_m[i] * fm.r_m[k] * dF
+            jac[i, i] += fm.K_Nm_per_rad[i]
+            if fm.contact_stiffness_Nm_per_rad > 0.0:
+                tc, dtc = contact_torque_1(theta[i], fm.contact_angle_rad[i], fm.contact_stiffness_Nm_per_rad,
+                                           fm.contact_smoothing_rad)
                 res[i] += tc
                 jac[i, i] += dtc
         for i in range(3):

@@ -10,30 +10,44 @@ array forms.
 
 from __future__ import annotations
 
+import enum
 import math
-from typing import NamedTuple
+from typing import Annotated, NamedTuple
 
 import numpy as np
 
 from . import coil
 from ._jit import njit, njit_inline
+from .layout import TAIL
+
+
+class ForceLaw(enum.IntEnum):
+    """``ForceParams.model``: the coil force law."""
+
+    thesis = 0       # eq. 4.46-4.48
+    two_state = 1    # austenite line + tabulated Cho martensite curve
 
 
 class ForceK(NamedTuple):
-    """Coil force law for the kernels."""
+    """Coil force law for the kernels (the one field list of the force block,
+    :mod:`~sma_grip_env.physics.layout`; the table is the layout's variable-length tail)."""
 
-    model: int             # 0 thesis (eq. 4.47), 1 two-state
-    delta0: float          # m, mounting stretch (coil + tendon) with the finger straight
-    k: float               # N/m, austenite stiffness
-    delta_max: float       # m
-    grid0: float           # m, first point of the martensite table
-    dgrid: float           # m, table spacing
-    table: np.ndarray      # N, tendon force of the martensite coil on the grid
-    c_t: float             # m/N, series compliance of the tendon path, 1 / k_t (0 = rigid)
+    model: ForceLaw
+    delta0_m: float               # mounting stretch (coil + tendon) with the finger straight
+    k_N_m: float                  # austenite stiffness
+    delta_max_m: float            # deflection at which F_Au = k delta_max is measured (eq. 4.47)
+    table_start_m: float          # derived: first coil stretch of the martensite table (0)
+    table_step_m: float           # derived: the table's spacing
+    table_N: Annotated[np.ndarray, TAIL]  # derived: tendon force of the martensite coil on the grid
+    tendon_compliance_m_N: float  # series compliance of the tendon path, 1 / k_t (0 = rigid)
+
+    @property
+    def c_t(self) -> float:
+        """``tendon_compliance_m_N`` under its former name (agents/calibrate.py still reads it)."""
+        return self.tendon_compliance_m_N
 
 
 MARTENSITE_TABLE_MAX_M = 0.2  # tabulate F_M(delta) on [0, 200 mm]
-FORCE_MODELS = {"thesis": 0, "two_state": 1}
 
 
 def force_k(force, coil_params) -> ForceK:
@@ -48,8 +62,9 @@ def force_k(force, coil_params) -> ForceK:
         table = np.asarray(coil.doubled_back_force_N(half), dtype=float)
     else:
         table = np.zeros_like(grid)
-    return ForceK(model=FORCE_MODELS[fo.model], delta0=fo.delta0_m, k=fo.k_N_m, delta_max=fo.delta_max_m,
-                  grid0=0.0, dgrid=float(grid[1] - grid[0]), table=table, c_t=fo.tendon_compliance_m_N)
+    return ForceK(model=ForceLaw[fo.model], delta0_m=fo.delta0_m, k_N_m=fo.k_N_m, delta_max_m=fo.delta_max_m,
+                  table_start_m=0.0, table_step_m=float(grid[1] - grid[0]), table_N=table,
+                  tendon_compliance_m_N=fo.tendon_compliance_m_N)
 
 
 @njit_inline
@@ -60,10 +75,10 @@ def tendon_force_1(delta, xi, fo):
     thesis: :func:`coil.thesis_force_1` (eq. 4.47); two_state: :func:`coil.two_state_force_1`
     with the doubled-back Cho martensite curve F_M tabulated (:func:`coil.table_force_1`).
     """
-    if fo.model == 0:
-        return coil.thesis_force_1(delta, xi, fo.k, fo.delta_max)
-    Fm, slope = coil.table_force_1(delta, fo.grid0, fo.dgrid, fo.table)
-    return coil.two_state_force_1(delta, xi, fo.k, Fm, slope)
+    if fo.model == ForceLaw.thesis:
+        return coil.thesis_force_1(delta, xi, fo.k_N_m, fo.delta_max_m)
+    Fm, slope = coil.table_force_1(delta, fo.table_start_m, fo.table_step_m, fo.table_N)
+    return coil.two_state_force_1(delta, xi, fo.k_N_m, Fm, slope)
 
 
 TENDON_SOLVE_MAX_ITER = 100
@@ -87,11 +102,11 @@ def tendon_1(excursion, xi, fo):
     k_s = dF_coil/d delta: dF/d(excursion) = -k_s / (1 + c_t k_s), dF/dxi = (dF_coil/dxi)
     / (1 + c_t k_s).
     """
-    u = fo.delta0 - excursion
-    if fo.c_t == 0.0:
+    u = fo.delta0_m - excursion
+    if fo.tendon_compliance_m_N == 0.0:
         F, d_delta, d_xi = tendon_force_1(u, xi, fo)
         return F, -d_delta, d_xi, u
-    c = fo.c_t
+    c = fo.tendon_compliance_m_N
     F, kd, kx = tendon_force_1(u, xi, fo)
     if F <= 0.0:
         return 0.0, 0.0, 0.0, u

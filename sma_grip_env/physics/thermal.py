@@ -19,6 +19,7 @@ a batch may carry a different, randomized wire per env. The numpy functions at t
 
 from __future__ import annotations
 
+import enum
 import math
 from typing import NamedTuple
 
@@ -29,37 +30,52 @@ from ._jit import njit, njit_inline
 
 STEFAN_BOLTZMANN = 5.670374419e-8  # W/(m^2 K^4)
 G_ACCEL = 9.81  # m/s^2, buoyancy in natural convection
-CONVECTION_MODES = {"constant": 0, "churchill_chu": 1}
-RESISTANCE_MODES = {"constant": 0, "phase": 1}
+class Convection(enum.IntEnum):
+    """``ThermalParams.convection``: the convection law."""
+
+    constant = 0        # h_W_m2K
+    churchill_chu = 1   # natural convection from a horizontal cylinder, :func:`churchill_chu_h_1`
+
+
+class Resistance(enum.IntEnum):
+    """``ThermalParams.resistance``: the wire resistance law."""
+
+    constant = 0        # R_ohm
+    phase = 1           # R_M_ohm + xi (R_A_ohm - R_M_ohm)
 
 
 class ThermalK(NamedTuple):
-    """Thermal parameters for the kernels; every float field is an array over envs."""
+    """Thermal parameters for the kernels (one field list: :mod:`~sma_grip_env.physics.layout`
+    packs, unpacks and indexes them from it); every float field is an array over parameter
+    sets. Fields named as in :class:`~sma_grip_env.params.sma.ThermalParams`; the *derived*
+    ones (of the thermal and coil parameters) say their formula (L_w: wire length,
+    ``CoilParams.wire_length_m``; a = pi d^2 / 4, ``CoilParams.cross_section_m2``)."""
 
-    T_amb: np.ndarray       # K
-    mc: np.ndarray          # J/K, heat capacity m c (eq. 4.43)
-    mL: np.ndarray          # J, m L_h (latent heat of the whole wire)
-    d: np.ndarray           # m, wire diameter
-    A: np.ndarray           # m^2, lateral surface (eq. 4.39)
-    h_const: np.ndarray     # W/m^2K, constant convection coefficient
-    conv_scale: np.ndarray  # multiplier on Churchill-Chu
-    emissivity: np.ndarray
-    R_const: np.ndarray     # ohm
-    R_M: np.ndarray         # ohm, all-martensite resistance
-    R_A: np.ndarray         # ohm, all-austenite resistance
-    conv_mode: int          # 0 constant, 1 Churchill-Chu
-    res_mode: int           # 0 constant, 1 phase-dependent
+    T_amb_K: np.ndarray            # K
+    heat_capacity_J_K: np.ndarray  # derived, J/K: m c = rho_kg_m3 a L_w c_J_kgK (eq. 4.42-4.43)
+    latent_heat_J: np.ndarray      # derived, J: m L_h = rho_kg_m3 a L_w latent_heat_J_kg (the whole wire)
+    d_m: np.ndarray                # m, wire diameter (Churchill-Chu)
+    surface_area_m2: np.ndarray    # derived, m^2: A = pi d L_w (eq. 4.39)
+    h_W_m2K: np.ndarray            # W/m^2K, the constant convection coefficient
+    convection_scale: np.ndarray   # multiplier on the convection coefficient (either law)
+    emissivity: np.ndarray         # radiation to ambient (0 = none)
+    R_ohm: np.ndarray              # ohm, the constant resistance
+    R_M_ohm: np.ndarray            # derived, ohm: resistivity_M_ohm_m L_w / a (all martensite)
+    R_A_ohm: np.ndarray            # derived, ohm: resistivity_A_ohm_m L_w / a (all austenite)
+    convection: Convection
+    resistance: Resistance
 
 
 class KineticsK(NamedTuple):
-    """Transformation temperatures (K) for the kernels, arrays over envs."""
+    """Transformation temperatures for the kernels, arrays over parameter sets (fields as in
+    :class:`~sma_grip_env.params.sma.KineticsParams`; the stress shifts per newton derived)."""
 
-    As: np.ndarray
-    Af: np.ndarray
-    Ms: np.ndarray
-    Mf: np.ndarray
-    dTM_dF: np.ndarray      # K/N, stress shift of Ms, Mf per newton of tendon force
-    dTA_dF: np.ndarray      # K/N, stress shift of As, Af per newton of tendon force
+    As_K: np.ndarray
+    Af_K: np.ndarray
+    Ms_K: np.ndarray
+    Mf_K: np.ndarray
+    stress_shift_M_K_per_N: np.ndarray  # derived, K/N: stress_shift_M_K_per_MPa 1e-6 tau/F (:func:`shear_stress_per_N`)
+    stress_shift_A_K_per_N: np.ndarray  # derived, K/N: stress_shift_A_K_per_MPa 1e-6 tau/F
 
 
 def heat_capacity_J_K(coil, th):
@@ -71,16 +87,18 @@ def wire_mass_kg(coil, th):
     return th.rho_kg_m3 * coil.cross_section_m2 * coil.wire_length_m
 
 
-def thermal_k(coil, th, n: int = 1) -> ThermalK:
-    """Kernel parameters of n identical wires."""
+def thermal_k(coil, th, n: int = 1, latent: bool = True) -> ThermalK:
+    """Kernel parameters of n identical wires (``latent`` False: without the latent heat, as
+    a scene without it runs)."""
     full = lambda v: np.full(n, float(v))  # noqa: E731
     L_over_A = coil.wire_length_m / coil.cross_section_m2
-    return ThermalK(T_amb=full(th.T_amb_K), mc=full(heat_capacity_J_K(coil, th)),
-                    mL=full(wire_mass_kg(coil, th) * th.latent_heat_J_kg), d=full(coil.d_m),
-                    A=full(coil.surface_area_m2), h_const=full(th.h_W_m2K), conv_scale=full(th.convection_scale),
-                    emissivity=full(th.emissivity), R_const=full(th.R_ohm), R_M=full(th.resistivity_M_ohm_m * L_over_A),
-                    R_A=full(th.resistivity_A_ohm_m * L_over_A), conv_mode=CONVECTION_MODES[th.convection],
-                    res_mode=RESISTANCE_MODES[th.resistance])
+    return ThermalK(T_amb_K=full(th.T_amb_K), heat_capacity_J_K=full(heat_capacity_J_K(coil, th)),
+                    latent_heat_J=full(wire_mass_kg(coil, th) * th.latent_heat_J_kg if latent else 0.0),
+                    d_m=full(coil.d_m),
+                    surface_area_m2=full(coil.surface_area_m2), h_W_m2K=full(th.h_W_m2K),
+                    convection_scale=full(th.convection_scale), emissivity=full(th.emissivity), R_ohm=full(th.R_ohm),
+                    R_M_ohm=full(th.resistivity_M_ohm_m * L_over_A), R_A_ohm=full(th.resistivity_A_ohm_m * L_over_A),
+                    convection=Convection[th.convection], resistance=Resistance[th.resistance])
 
 
 def shear_stress_per_N(coil) -> float:
@@ -101,8 +119,8 @@ def kinetics_k(kin, n: int = 1, coil=None) -> KineticsK:
 def shifted_1(kin, e, sA, sM):
     """The transformation temperatures (As, Af, Ms, Mf) shifted by sA (heating) and sM
     (cooling), the cooling curve kept at or below the heating curve (Ms <= Af, Mf <= As)."""
-    As, Af = kin.As[e] + sA, kin.Af[e] + sA
-    return As, Af, min(kin.Ms[e] + sM, Af), min(kin.Mf[e] + sM, As)
+    As, Af = kin.As_K[e] + sA, kin.Af_K[e] + sA
+    return As, Af, min(kin.Ms_K[e] + sM, Af), min(kin.Mf_K[e] + sM, As)
 
 
 def stack_k(items):
@@ -112,9 +130,11 @@ def stack_k(items):
                          else getattr(first, f) for f in first._fields])
 
 
-def is_linear(th) -> bool:
-    """True when the closed-form step is exact (constant R and h, no latent heat, no radiation)."""
-    return th.convection == "constant" and th.resistance == "constant" and th.latent_heat_J_kg == 0 and th.emissivity == 0
+def is_linear(th, latent: bool = True) -> bool:
+    """True when the closed-form step is exact (constant R and h, no latent heat (or
+    ``latent`` False), no radiation)."""
+    return th.convection == "constant" and th.resistance == "constant" and (th.latent_heat_J_kg == 0 or not latent) \
+        and th.emissivity == 0
 
 
 # ------------------------------------------------------------------ scalar equations
@@ -140,35 +160,36 @@ def churchill_chu_h_1(T, T_amb, d):
 
 @njit_inline
 def conductance_1(th, e, T):
-    """Heat-loss conductance G(T) = (h_conv(T) + h_rad(T)) A, so that loss = G (T - T_amb)."""
-    if th.conv_mode == 0:
-        h = th.h_const[e]
+    """Heat-loss conductance G(T) = (h_conv(T) + h_rad(T)) A, so that loss = G (T - T_amb);
+    h_conv = convection_scale times the law's coefficient (h_W_m2K, or Churchill-Chu)."""
+    if th.convection == Convection.constant:
+        h = th.convection_scale[e] * th.h_W_m2K[e]
     else:
-        h = th.conv_scale[e] * churchill_chu_h_1(T, th.T_amb[e], th.d[e])
+        h = th.convection_scale[e] * churchill_chu_h_1(T, th.T_amb_K[e], th.d_m[e])
     eps = th.emissivity[e]
     if eps > 0.0:
-        Ta = th.T_amb[e]
+        Ta = th.T_amb_K[e]
         h += eps * STEFAN_BOLTZMANN * (T * T + Ta * Ta) * (T + Ta)
-    return h * th.A[e]
+    return h * th.surface_area_m2[e]
 
 
 @njit_inline
 def resistance_1(th, e, xi):
     """R: constant (Table 4.2) or mixed by phase, R_M + xi (R_A - R_M) (Dynalloy resistivities)."""
-    if th.res_mode == 0:
-        return th.R_const[e]
-    return th.R_M[e] + xi * (th.R_A[e] - th.R_M[e])
+    if th.resistance == Resistance.constant:
+        return th.R_ohm[e]
+    return th.R_M_ohm[e] + xi * (th.R_A_ohm[e] - th.R_M_ohm[e])
 
 
 @njit_inline
 def closed_form_1(th, e, T, i, h):
     """Exact step of m c dT/dt = i^2 R - h A (T - T_amb) at constant i (constant R, h)."""
-    G = th.h_const[e] * th.A[e]
-    T_ss = th.T_amb[e] + i * i * th.R_const[e] / G
-    return T_ss + (T - T_ss) * math.exp(-G * h / th.mc[e])
+    G = th.convection_scale[e] * th.h_W_m2K[e] * th.surface_area_m2[e]
+    T_ss = th.T_amb_K[e] + i * i * th.R_ohm[e] / G
+    return T_ss + (T - T_ss) * math.exp(-G * h / th.heat_capacity_J_K[e])
 
 
-@njit_inline
+@njit
 def _solve_enthalpy_1(E, xi_prev, C, mL, As, Af, Ms, Mf):
     """Solve C T + mL xi(T) = E, xi(T) = clip(xi_prev, xi_h(T), xi_c(T)): f is continuous
     and strictly increasing and xi in [0, 1] brackets the root in [(E - mL)/C, E/C];
@@ -206,15 +227,15 @@ def _enthalpy_trapezoid_1(kin, e, T, xi, h, mc, mL, Ta, P, G, sA, sM):
     return _solve_enthalpy_1(E, xi, C, mL, As, Af, Ms, Mf)
 
 
-@njit_inline
+@njit
 def _enthalpy_once_1(th, kin, e, T, xi, i, h, sA, sM):
     """One trapezoidal enthalpy step of length h (see :func:`enthalpy_step_1`); also returns
     the largest conductance G it used (the predictor's, at T, or the corrector's)."""
-    mc, mL, Ta = th.mc[e], th.mL[e], th.T_amb[e]
+    mc, mL, Ta = th.heat_capacity_J_K[e], th.latent_heat_J[e], th.T_amb_K[e]
     P = i * i * resistance_1(th, e, xi)
     G = conductance_1(th, e, T)
     G0 = G
-    if th.res_mode == 1 or th.conv_mode == 1 or th.emissivity[e] > 0.0:
+    if th.resistance != Resistance.constant or th.convection != Convection.constant or th.emissivity[e] > 0.0:
         Tp, xp = _enthalpy_trapezoid_1(kin, e, T, xi, h, mc, mL, Ta, P, G, sA, sM)
         P = i * i * resistance_1(th, e, 0.5 * (xi + xp))
         G = conductance_1(th, e, 0.5 * (T + Tp))
@@ -242,7 +263,7 @@ def enthalpy_step_1(th, kin, e, T, xi, i, h, sA=0.0, sM=0.0):
     from T >= T_amb. Nominal runs never split (h G / m c ~ 1e-4).
     """
     T1, xi1, J, C, L, G = _enthalpy_once_1(th, kin, e, T, xi, i, h, sA, sM)
-    if 0.5 * h * G <= th.mc[e]:
+    if 0.5 * h * G <= th.heat_capacity_J_K[e]:
         return T1, xi1, J, C, L
     # split: pieces of h / 2^k, grown back after each accepted piece
     Jt = 0.0
@@ -253,7 +274,7 @@ def enthalpy_step_1(th, kin, e, T, xi, i, h, sA=0.0, sM=0.0):
     while left > 1e-12 * h:
         hp = min(hp, left)
         T1, xi1, J, C, L, G = _enthalpy_once_1(th, kin, e, T, xi, i, hp, sA, sM)
-        if 0.5 * hp * G > th.mc[e] and hp > 1e-9 * h:
+        if 0.5 * hp * G > th.heat_capacity_J_K[e] and hp > 1e-9 * h:
             hp *= 0.5
             continue
         Jt += J
@@ -278,7 +299,7 @@ def substep_1(th, kin, e, T, xi, i, h, sA, sM, linear):
     if linear:
         T1 = closed_form_1(th, e, T, i, h)
         As, Af, Ms, Mf = shifted_1(kin, e, sA, sM)
-        return T1, kn.update_xi_1(xi, T1, As, Af, Ms, Mf), i * i * th.R_const[e] * h, 0.0, 0.0
+        return T1, kn.update_xi_1(xi, T1, As, Af, Ms, Mf), i * i * th.R_ohm[e] * h, 0.0, 0.0
     return enthalpy_step_1(th, kin, e, T, xi, i, h, sA, sM)
 
 
@@ -306,7 +327,7 @@ def _map_T(th, out, T, which, xi):
         elif which == 1:
             out[e] = resistance_1(th, e, xi[e])
         else:
-            out[e] = churchill_chu_h_1(T[e], th.T_amb[e], th.d[e])
+            out[e] = churchill_chu_h_1(T[e], th.T_amb_K[e], th.d_m[e])
     return out
 
 
