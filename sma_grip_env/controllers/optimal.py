@@ -88,8 +88,12 @@ import numpy as np
 
 from .. import system as S
 from ..envs import task as tk
+from ..integrators import Integrator
 from ..params import KELVIN_OFFSET
+from ..params.base import ParameterError
+from ..physics import finger as fg
 from ..physics import thermal
+from ..physics.tendon import tendon_1
 from ..physics._jit import njit
 from .base import OBS_T_C, OBS_XI, OPENING, Controller
 
@@ -128,28 +132,23 @@ def _thermal_next_1(th, kin, T, xi, i, h, n_sub, linear, F):
 
 
 @njit
-def _hold_currents(th, kin, T, xi, F, target, I_max, h, n_sub, linear, out):
-    """Per candidate: the smallest current in [0, I_max] whose step ends at T >= target."""
-    for e in range(T.shape[0]):
-        if not np.isfinite(target[e]):
-            out[e] = 0.0
-            continue
-        if _thermal_next_1(th, kin, T[e], xi[e], 0.0, h, n_sub, linear, F[e]) >= target[e]:
-            out[e] = 0.0
-            continue
-        if _thermal_next_1(th, kin, T[e], xi[e], I_max, h, n_sub, linear, F[e]) <= target[e]:
-            out[e] = I_max
-            continue
-        a = 0.0
-        b = I_max * I_max
-        for _ in range(50):
-            m = 0.5 * (a + b)
-            if _thermal_next_1(th, kin, T[e], xi[e], math.sqrt(m), h, n_sub, linear, F[e]) < target[e]:
-                a = m
-            else:
-                b = m
-        out[e] = math.sqrt(b)
-    return out
+def _hold_current_1(th, kin, T, xi, F, target, I_max, h, n_sub, linear):
+    """The smallest current in [0, I_max] whose step ends at T >= target (0 for no target)."""
+    if not np.isfinite(target):
+        return 0.0
+    if _thermal_next_1(th, kin, T, xi, 0.0, h, n_sub, linear, F) >= target:
+        return 0.0
+    if _thermal_next_1(th, kin, T, xi, I_max, h, n_sub, linear, F) <= target:
+        return I_max
+    a = 0.0
+    b = I_max * I_max
+    for _ in range(50):
+        m = 0.5 * (a + b)
+        if _thermal_next_1(th, kin, T, xi, math.sqrt(m), h, n_sub, linear, F) < target:
+            a = m
+        else:
+            b = m
+    return math.sqrt(b)
 
 
 # ------------------------------------------------------------------ candidate rollouts
@@ -172,8 +171,153 @@ class Rollout(NamedTuple):
     end_state: S.State            # the state at the open crossing (the next grip command; nan if not finished)
 
 
-def _excursion(state: S.State, task: tk.Task) -> np.ndarray:
-    return S.fg.tendon_excursion(S.fg.theta_from_q(state.q), task.model.finger)
+# the schedule columns of :func:`_rollout_kernel` and its per-candidate results
+(C_T_ON, C_T_END, C_LEVEL, C_T_CLOSE, C_T_HOLD, C_PRE0, C_PRE1, C_OFFSET) = range(8)
+R_FIELDS = ("cycle_time_s", "score_s", "close_latency_s", "open_latency_s", "peak_temperature_C", "energy_J",
+            "hold_engaged", "hold_margin_m", "min_T_after_K", "hold_failed", "first_close_s")
+(R_CT, R_SCORE, R_CL, R_OL, R_PK, R_EN, R_ENGAGED, R_MARGIN, R_MIN_T, R_HOLD_FAILED, R_FC) = range(len(R_FIELDS))
+
+
+@njit
+def _overlap_1(a0, a1, b0, b1):
+    d = min(a1, b1) - max(a0, b0)
+    return d if d > 0.0 else 0.0
+
+
+@njit
+def _rollout_kernel(th, kin, fm, fo, tkk, n_sub, dynamic, method, coriolis, relax, linear, T0, xi0, Y0, sched,
+                    bound, max_steps, prune, record, rec, n_rec, res, end_T, end_xi, end_Y):
+    """Every candidate of :func:`rollout` through one cycle, step by step together (the
+    pruning bound is shared): each step the candidate's current (its schedule, the hold
+    regulation's exact current, the pre-heat), the env's physics step
+    (:func:`sma_grip_env.system.step_env_1`, parameter set 0) and the env's bookkeeping
+    (:func:`sma_grip_env.envs.task.advance_1`, a one-cycle task), then the planner's
+    constraints. Writes ``res`` (B, len(R_FIELDS)), the end states and, with ``record``, the
+    currents (``rec``, ``n_rec``). Returns 0, or 1 if a current was not finite."""
+    B = T0.shape[0]
+    dt = tkk.dt_s
+    I_max = tkk.I_max_A
+    h_sub = dt / n_sub
+    fs = fg.scalar_model(fm)
+    ny = Y0.shape[1]
+    T = T0.copy()
+    xi = xi0.copy()
+    Y = Y0.copy()
+    n_bf = len(tk.BOOK_FLOAT)
+    bf = np.zeros((B, n_bf))
+    bi = np.zeros((B, len(tk.BOOK_INT)), dtype=np.int64)
+    o = np.full((B, len(tk.OUTPUTS)), np.nan)
+    ex_prev = np.empty(B)
+    ex_best = np.empty(B)
+    k_best = np.zeros(B, dtype=np.int64)
+    after = np.zeros(B, dtype=np.bool_)
+    dead = np.zeros(B, dtype=np.bool_)
+    ids = np.arange(B)
+    for e in range(B):
+        bf[e, tk.B_CLOSE_LATENCY] = np.nan
+        bf[e, tk.B_PEAK_T] = T[e]
+        ex_prev[e] = fg.excursion_1(Y[e, 0], Y[e, 1] - Y[e, 0], Y[e, 2] - Y[e, 1], fs.r_m)
+        ex_best[e] = ex_prev[e]
+        res[e, R_CT] = math.inf
+        res[e, R_SCORE] = math.inf
+        res[e, R_MARGIN] = math.inf
+        res[e, R_MIN_T] = math.inf
+        for f in (R_CL, R_OL, R_PK, R_EN, R_FC):
+            res[e, f] = np.nan
+        res[e, R_ENGAGED] = 0.0
+        res[e, R_HOLD_FAILED] = 0.0
+    best = bound
+    n = B
+    for k in range(max_steps):
+        if n == 0:
+            break
+        t0 = k * dt
+        t1 = (k + 1) * dt
+        for a in range(n):
+            e = ids[a]
+            s = sched[e]
+            x = Y[e]
+            phase = bi[e, tk.I_PHASE]
+            o_full = _overlap_1(t0, t1, 0.0, s[C_T_ON])
+            o_lev = _overlap_1(t0, t1, s[C_T_ON], s[C_T_END])
+            heat = I_max * math.sqrt((o_full + s[C_LEVEL] * s[C_LEVEL] * o_lev) / dt)
+            af = t0 >= s[C_T_END] - 1e-9
+            after[e] = af
+            grip = tk.grip_command_1(phase)
+            if grip:
+                if af:
+                    Tc = s[C_T_CLOSE]
+                    target = Tc if (phase == tk.CLOSING and np.isfinite(Tc)) else s[C_T_HOLD]
+                    F_now = tendon_1(ex_prev[e], xi[e], fo)[0]
+                    cur = _hold_current_1(th, kin, T[e], xi[e], F_now, target, I_max, h_sub, n_sub, linear)
+                    if cur > 0.0:
+                        res[e, R_ENGAGED] = 1.0
+                    res[e, R_MIN_T] = min(res[e, R_MIN_T], T[e])
+                else:
+                    cur = heat
+            elif phase == tk.OPENING:
+                tp = bf[e, tk.B_T_PHASE]
+                cur = I_max * math.sqrt(_overlap_1(tp, tp + dt, s[C_PRE0], s[C_PRE1]) / dt)
+            else:
+                cur = 0.0
+            if not math.isfinite(cur):
+                return 1
+            if record:
+                rec[e, n_rec[e]] = cur
+                n_rec[e] += 1
+            T_prev = T[e]
+            T1, x1, y1, joule, _ = S.step_env_1(T_prev, xi[e], x.copy(), cur, dt, n_sub, 0, th, kin, fs, fo, dynamic,
+                                                method, coriolis, relax, linear)
+            T[e] = T1
+            xi[e] = x1
+            for j in range(ny):
+                x[j] = y1[j]
+            ex = fg.excursion_1(x[0], x[1] - x[0], x[2] - x[1], fs.r_m)
+            F = tendon_1(ex, x1, fo)[0]
+            oe = o[e]
+            tk.advance_1(tkk, bf[e], bi[e], ex_prev[e], T_prev, ex, F, T1, joule, oe)
+            new_phase = bi[e, tk.I_PHASE]
+            if phase == tk.CLOSING and new_phase == tk.HOLDING:
+                res[e, R_FC] = bf[e, tk.B_CLOSE_LATENCY]
+            in_hold = phase == tk.HOLDING
+            if in_hold:
+                res[e, R_MARGIN] = min(res[e, R_MARGIN], ex - tkk.hold_m)
+            d = T1 > tkk.T_max_K
+            if in_hold and ex < tkk.hold_m:
+                res[e, R_HOLD_FAILED] = 1.0
+                d = True
+            if (ex > ex_best[e] + STUCK_M) or (T1 > T_prev + STUCK_HEATING_K):
+                ex_best[e] = max(ex, ex_best[e])
+                k_best[e] = k
+            if new_phase == tk.CLOSING and af and (k - k_best[e]) * dt > STUCK_S:
+                d = True
+            done = oe[tk.O_CYCLE_DONE] > 0.5
+            if done and not d:
+                ct = oe[tk.O_METRICS + 2]
+                res[e, R_CT] = ct
+                frac = (tkk.open_m - ex) / max(ex_prev[e] - ex, 1e-15)
+                res[e, R_SCORE] = ct - dt * min(max(frac, 0.0), 1.0)
+                res[e, R_CL] = oe[tk.O_METRICS + 0]
+                res[e, R_OL] = oe[tk.O_METRICS + 1]
+                res[e, R_PK] = oe[tk.O_METRICS + 3]
+                res[e, R_EN] = oe[tk.O_METRICS + 5]
+                end_T[e] = T1
+                end_xi[e] = x1
+                for j in range(ny):
+                    end_Y[e, j] = x[j]
+                if prune:
+                    best = min(best, ct + s[C_OFFSET])
+            dead[e] = d or done
+            ex_prev[e] = ex
+        # the bound of this step's finished candidates prunes the slower ones
+        m = 0
+        for a in range(n):
+            e = ids[a]
+            if not (dead[e] or bf[e, tk.B_T_CYCLE] + sched[e, C_OFFSET] > best + 1e-9):
+                ids[m] = e
+                m += 1
+        n = m
+    return 0
 
 
 def _batch_of(state: S.State, B: int) -> S.State:
@@ -182,10 +326,6 @@ def _batch_of(state: S.State, B: int) -> S.State:
     if n not in (1, B):
         raise ValueError(f"rollout: start state batch {n} does not match {B} candidates")
     return S.State(*(np.repeat(np.asarray(a, dtype=float), B // n, axis=0) for a in state))
-
-
-def _overlap(a0, a1, b0, b1):
-    return np.clip(np.minimum(a1, b1) - np.maximum(a0, b0), 0.0, None)
 
 
 def rollout(task: tk.Task, state0: S.State, t_on_s, T_hold_K, level=0.0, t_level_s=0.0, *,
@@ -200,110 +340,44 @@ def rollout(task: tk.Task, state0: S.State, t_on_s, T_hold_K, level=0.0, t_level
     Arguments broadcast to one value per candidate; ``state0`` is a batch of one or one
     start state per candidate. Pruning (``prune``, ``bound_s``) compares ``offset_s`` + the
     cycle time (per candidate: time already spent before this cycle, for the pre-heat's
-    two-cycle objective)."""
-    t_on, T_hold, lev, t_lev, T_close, pre0, pre_len = (np.array(v, dtype=float) for v in np.broadcast_arrays(
-        np.atleast_1d(np.asarray(t_on_s, dtype=float)), T_hold_K, level, t_level_s, T_close_K, pre_start_s, pre_s))
+    two-cycle objective). The candidates run in the compiled :func:`_rollout_kernel`: the
+    env's own step and bookkeeping, so the env replays a plan exactly."""
+    t_on, T_hold, lev, t_lev, T_close, pre0, pre_len, off = (np.array(v, dtype=float) for v in np.broadcast_arrays(
+        np.atleast_1d(np.asarray(t_on_s, dtype=float)), T_hold_K, level, t_level_s, T_close_K, pre_start_s, pre_s,
+        offset_s))
     pre0 = np.where(np.isfinite(pre0), pre0, math.inf)
-    pre1 = pre0 + pre_len
     B = t_on.size
+    sched = np.ascontiguousarray(np.stack([t_on, t_on + t_lev, lev, T_close, T_hold, pre0, pre0 + pre_len, off], axis=1))
     cfg = task.config
-    dt, I_max = float(cfg.dt_s), float(cfg.I_max_A)
-    task1 = task._replace(config=dataclasses.replace(cfg, n_cycles=1))
+    dt = float(cfg.dt_s)
     model = task.model
-    n_sub = S.n_substeps(dt, model)
-    h_sub = dt / n_sub
-    t_end = t_on + t_lev
-    off = np.broadcast_to(np.asarray(offset_s, dtype=float), (B,))
-
+    if np.shape(model.thermal.T_amb_K)[0] != 1:
+        raise ValueError("rollout: the task's model must hold one parameter set")
+    task1 = task._replace(config=dataclasses.replace(cfg, n_cycles=1))
     st = _batch_of(state0, B)
-    book = tk.new_book(B, st.T_K)
-    ids = np.arange(B)
-    ex_prev = _excursion(st, task)
-    ex_best = ex_prev.copy()
-    k_best = np.zeros(B, dtype=np.int64)
-
-    out_ct = np.full(B, math.inf)
-    out_score = np.full(B, math.inf)
-    out_cl, out_ol, out_pk, out_en, out_fc = (np.full(B, np.nan) for _ in range(5))
-    margin = np.full(B, math.inf)
-    min_T = np.full(B, math.inf)
-    hold_failed = np.zeros(B, dtype=bool)
-    engaged = np.zeros(B, dtype=bool)
-    recs = [[] for _ in range(B)] if record else None
-    best = float(bound_s)
+    ny = 9 if model.relax else 6
+    Y0 = np.ascontiguousarray(np.concatenate([st.q, st.qd, st.theta_v][:ny // 3], axis=1))
     max_steps = int(math.ceil(horizon_s / dt))
-    hold_cur = np.empty(B)
-    end = S.State(*(np.full((B,) + np.shape(a)[1:], np.nan) for a in st))
-
-    for k in range(max_steps):
-        if ids.size == 0:
-            break
-        t0, t1 = k * dt, (k + 1) * dt
-        o_full = _overlap(t0, t1, 0.0, t_on[ids])
-        o_lev = _overlap(t0, t1, t_on[ids], t_end[ids])
-        heat = I_max * np.sqrt((o_full + lev[ids] ** 2 * o_lev) / dt)
-        after = t0 >= t_end[ids] - 1e-9
-        Tc = T_close[ids]
-        target = np.where((book.phase == tk.CLOSING) & np.isfinite(Tc), Tc, T_hold[ids])
-        F_now = S.tendon(S.fg.tendon_excursion(S.fg.theta_from_q(st.q), model.finger), st.xi, model)[0]
-        hc = _hold_currents(model.thermal, model.kinetics, st.T_K, st.xi, F_now, np.where(after, target, np.nan),
-                            I_max, h_sub, n_sub, model.linear_thermal, hold_cur[:ids.size])
-        grip = tk.grip_command(book.phase)
-        # the pre-heat, by the time since the release command (the opening's t_phase)
-        tp = book.t_phase
-        pre = I_max * np.sqrt(_overlap(tp, tp + dt, pre0[ids], pre1[ids]) / dt)
-        cur = np.where(grip, np.where(after, hc, heat), np.where(book.phase == tk.OPENING, pre, 0.0))
-        engaged[ids[grip & after & (hc > 0)]] = True
-        ga = grip & after
-        min_T[ids[ga]] = np.minimum(min_T[ids[ga]], st.T_K[ga])
-        if record:
-            for j, c in zip(ids, cur):
-                recs[j].append(float(c))
-        new, joule = S.step_with_energy(st, cur, dt, model)
-        prev_phase = book.phase
-        book, _, _, _, done, metrics = tk.advance(book, st, new, joule, task1, dt)
-        ex = _excursion(new, task)
-        closed = (prev_phase == tk.CLOSING) & (book.phase == tk.HOLDING)
-        out_fc[ids[closed]] = book.close_latency[closed]
-        in_hold = prev_phase == tk.HOLDING
-        margin[ids[in_hold]] = np.minimum(margin[ids[in_hold]], ex[in_hold] - task.hold_m)
-
-        dead = new.T_K > task.T_max_K
-        fell = in_hold & (ex < task.hold_m)
-        hold_failed[ids[fell]] = True
-        dead |= fell
-        gained = (ex > ex_best + STUCK_M) | (new.T_K > st.T_K + STUCK_HEATING_K)   # still heating up: not stuck
-        ex_best = np.where(gained, np.maximum(ex, ex_best), ex_best)
-        k_best = np.where(gained, k, k_best)
-        dead |= (book.phase == tk.CLOSING) & after & ((k - k_best) * dt > STUCK_S)
-        ok_done = done & ~dead
-        if np.any(ok_done):
-            j = ids[ok_done]
-            ct = metrics["cycle_time_s"][ok_done]
-            out_ct[j] = ct
-            frac = (task.open_m - ex[ok_done]) / np.maximum(ex_prev[ok_done] - ex[ok_done], 1e-15)
-            out_score[j] = ct - dt * np.clip(frac, 0.0, 1.0)
-            out_cl[j] = metrics["close_latency_s"][ok_done]
-            out_ol[j] = metrics["open_latency_s"][ok_done]
-            out_pk[j] = metrics["peak_temperature_C"][ok_done]
-            out_en[j] = metrics["energy_J"][ok_done]
-            for a_end, a_new in zip(end, new):
-                a_end[j] = a_new[ok_done]
-            if prune:
-                best = min(best, float(np.min(ct + off[j])))
-        dead |= done
-        dead |= book.t_cycle + off[ids] > best + 1e-9
-        if np.any(dead):
-            keep = ~dead
-            ids = ids[keep]
-            st = S.State(*(a[keep] for a in new))
-            book = tk.Book(*(a[keep] for a in book))
-            ex_prev, ex_best, k_best = ex[keep], ex_best[keep], k_best[keep]
-        else:
-            st, ex_prev = new, ex
-    feasible = np.isfinite(out_ct)
-    return Rollout(out_ct, out_score, out_cl, out_ol, out_pk, out_en, feasible, engaged, margin, min_T, hold_failed, out_fc,
-                   [np.asarray(r) for r in recs] if record else None, end)
+    rec = np.zeros((B, max_steps) if record else (0, 0))
+    n_rec = np.zeros(B, dtype=np.int64)
+    res = np.empty((B, len(R_FIELDS)))
+    end_T, end_xi, end_Y = np.full(B, np.nan), np.full(B, np.nan), np.full((B, ny), np.nan)
+    sc = model.scene
+    status = _rollout_kernel(model.thermal, model.kinetics, model.finger, model.force, tk.task_k(task1, dt),
+                             S.n_substeps(dt, model), sc.finger_dynamics, Integrator[sc.integrator], sc.coriolis,
+                             model.relax, model.linear_thermal, np.ascontiguousarray(st.T_K),
+                             np.ascontiguousarray(st.xi), Y0, sched, float(bound_s), max_steps, bool(prune),
+                             bool(record), rec, n_rec, res, end_T, end_xi, end_Y)
+    if status != 0:
+        raise ParameterError("current must be finite")
+    q = end_Y[:, 0:3]
+    end = S.State(T_K=end_T, xi=end_xi, q=q, qd=end_Y[:, 3:6],
+                  theta_v=end_Y[:, 6:9] if model.relax else S.fg.theta_from_q(q))
+    r = {f: res[:, j] for j, f in enumerate(R_FIELDS)}
+    for f in ("hold_engaged", "hold_failed"):
+        r[f] = r[f] > 0.5
+    return Rollout(**r, feasible=np.isfinite(r["cycle_time_s"]),
+                   currents_A=[rec[j, :n_rec[j]].copy() for j in range(B)] if record else None, end_state=end)
 
 
 # ------------------------------------------------------------------ the plan
