@@ -52,6 +52,18 @@ def _rhs(t, z, i, xi_seg, th, kin, fm, fo, coriolis, relax):
     return out
 
 
+def _direct(dispatcher, *args):
+    """``dispatcher``'s compiled function for these arguments' types, called without numba's
+    per-call type resolution: solve_ivp calls the right-hand side ~10^5 times, and typing its
+    NamedTuples of arrays cost ~80 % of the reference run. The same machine code, so the same
+    numbers; ``z`` made contiguous, as the compiled signature assumes."""
+    dispatcher(0.0, np.zeros(args[0]), *args[1:])       # compile, or load from the cache
+    tys = tuple(dispatcher.typeof_pyval(a) for a in (0.0, np.zeros(args[0]), *args[1:]))
+    cres = dispatcher.overloads.get(tys)
+    entry = dispatcher if cres is None else cres.entry_point
+    return lambda t, z, *a: entry(t, np.ascontiguousarray(z, dtype=float), *a)
+
+
 KINETICS_TAU_S = 1e-5  # relaxation time of the reference's kinetics toward the play operator, s
 
 
@@ -80,12 +92,13 @@ def _simulate_shifted(state, segments, t_eval, model, rtol, atol, method):
     out: list[S.State | None] = [None] * len(t_eval)
     z = np.concatenate([[float(state.T_K), float(state.xi)], S._pack(state, model, 1)[0]])
     args = (model.thermal, model.kinetics, model.finger, model.force, model.scene.coriolis, model.relax)
+    fun = _direct(_rhs_shift, z.size, 0.0, *args)
     for (ta, tb, i) in segments:
         if tb <= ta:
             continue
         idx = np.nonzero((t_eval >= ta) & (t_eval <= tb))[0]
         times = np.unique(np.append(t_eval[idx], tb))
-        sol = solve_ivp(_rhs_shift, (ta, tb), z, method=method, t_eval=times, rtol=rtol, atol=atol,
+        sol = solve_ivp(fun, (ta, tb), z, method=method, t_eval=times, rtol=rtol, atol=atol,
                         args=(float(i),) + args)
         if not sol.success:
             raise RuntimeError(f"reference solver failed: {sol.message}")
@@ -118,12 +131,13 @@ def simulate_reference(state: S.State, segments, t_eval, model: S.Model, rtol=1e
     xi_seg = float(state.xi)
     kin = model.kinetics
     args = (model.thermal, kin, model.finger, model.force, model.scene.coriolis, model.relax)
+    fun = _direct(_rhs, z.size, 0.0, xi_seg, *args)
     for (ta, tb, i) in segments:
         if tb <= ta:
             continue
         idx = np.nonzero((t_eval >= ta) & (t_eval <= tb))[0]
         times = np.unique(np.append(t_eval[idx], tb))  # the end point continues the run
-        sol = solve_ivp(_rhs, (ta, tb), z, method=method, t_eval=times, rtol=rtol, atol=atol,
+        sol = solve_ivp(fun, (ta, tb), z, method=method, t_eval=times, rtol=rtol, atol=atol,
                         args=(float(i), xi_seg) + args)
         if not sol.success:
             raise RuntimeError(f"reference solver failed: {sol.message}")
