@@ -75,3 +75,13 @@ def pytest_configure(config):
         venv.step(venv.action_space.sample())
     ev.run_episodes(make_controller("thermostat"), episodes=1, seed=0,
                     env_kwargs=ev.env_kwargs_for("default", n_cycles=1, max_episode_s=2.0))
+    # the optimal planner's compiled rollout (a 0.1 s horizon: compiled, nothing planned) and the
+    # array API's step (system.step: simulate, the CLI), which share one compiled step_env_1
+    from sma_grip_env import system as S
+    from sma_grip_env.controllers.optimal import rollout
+
+    env = gym.make("sma_grip_env:SMAGrip-v0").unwrapped
+    env.reset(seed=0)
+    state = S.State(*(np.array(a[:1], dtype=float) for a in env.state))
+    rollout(env.task, state, [0.5], [np.nan], horizon_s=0.1)
+    S.step(state, 1.0, env.task.config.dt_s, env.task.model)

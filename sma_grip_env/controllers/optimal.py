@@ -35,9 +35,10 @@ the current at release):
    (not with ``release_interlock``). The wire warms below As, where xi is frozen, while the
    finger's lag keeps it moving to the open threshold.
 
-Every candidate is simulated with :func:`sma_grip_env.system.step_with_energy` and the
-task's own bookkeeping (:func:`sma_grip_env.envs.task.advance`) at the env's ``dt`` from
-the env's actual state at the grip command, batched over candidates (:func:`rollout`).
+Every candidate is simulated with the env's own compiled step
+(:func:`sma_grip_env.system.step_env_1`) and bookkeeping (:func:`sma_grip_env.envs.task.advance_1`)
+at the env's ``dt`` from the env's actual state at the grip command, all candidates of a
+batch step by step together in one compiled loop (:func:`rollout`, :func:`_rollout_kernel`).
 Objective: the cycle time the env will measure (whole steps), ties broken by the open
 threshold crossing interpolated within the step. Constraints: ``T <= T_max`` on every
 step, the finger above the hold threshold on every step of the hold, closed within the
@@ -199,6 +200,7 @@ def _rollout_kernel(th, kin, fm, fo, tkk, n_sub, dynamic, method, coriolis, rela
     I_max = tkk.I_max_A
     h_sub = dt / n_sub
     fs = fg.scalar_model(fm)
+    p0 = np.int64(0)    # parameter set 0, typed as system._step_kernel passes it (one compiled step_env_1)
     ny = Y0.shape[1]
     T = T0.copy()
     xi = xi0.copy()
@@ -266,7 +268,7 @@ def _rollout_kernel(th, kin, fm, fo, tkk, n_sub, dynamic, method, coriolis, rela
                 rec[e, n_rec[e]] = cur
                 n_rec[e] += 1
             T_prev = T[e]
-            T1, x1, y1, joule, _ = S.step_env_1(T_prev, xi[e], x.copy(), cur, dt, n_sub, 0, th, kin, fs, fo, dynamic,
+            T1, x1, y1, joule, _ = S.step_env_1(T_prev, xi[e], x.copy(), cur, dt, n_sub, p0, th, kin, fs, fo, dynamic,
                                                 method, coriolis, relax, linear)
             T[e] = T1
             xi[e] = x1
