@@ -69,4 +69,25 @@ def test_snippet_runs_as_shown(name, lang, code, tmp_path):
     if "raw Stable-Baselines3" in name:
         assert proc.stdout.strip().splitlines()[-1] == "-54.91"   # the shipped policy scores as documented
     if "rl-baselines3-zoo" in name:
-        assert (tmp_path / "logs" / "ppo" / "SMAGrip-v0_1" / "SMAGrip-v0.zip").is_file()
+        check_zoo_run(tmp_path / "logs" / "ppo" / "SMAGrip-v0_1")
+
+
+def check_zoo_run(run: Path) -> None:
+    """The agent that ``rl_zoo3.train -conf configs/zoo/ppo.yml`` saved carries the file's
+    hyperparameters as the zoo interpreted them (configs/ppo-scratch.yaml, which the file is
+    generated from), and the env kwargs with the shaping for its gamma."""
+    import torch.nn as nn
+    import yaml
+    from stable_baselines3 import PPO
+
+    model = PPO.load(run / "SMAGrip-v0.zip", device="cpu")
+    src = yaml.safe_load((ROOT / "configs" / "ppo-scratch.yaml").read_text())["SMAGrip-v0"]
+    assert model.gamma == src["gamma"] and model.gae_lambda == src["gae_lambda"] and model.n_steps == src["n_steps"]
+    assert model.n_envs == src["n_envs"] and model.batch_size == src["batch_size"]
+    assert model.lr_schedule(1.0) == src["learning_rate"] and model.lr_schedule(0.0) == 0.0   # "lin_<lr>"
+    assert model.use_sde and model.sde_sample_freq == src["algo_kwargs"]["sde_sample_freq"]
+    assert model.policy.net_arch == src["policy_kwargs"]["net_arch"] and model.policy.activation_fn is nn.Tanh
+    assert (run / "SMAGrip-v0" / "vecnormalize.pkl").is_file()
+    saved = yaml.unsafe_load((run / "SMAGrip-v0" / "config.yml").read_text())
+    assert dict(saved)["env_kwargs"]["reward"]["shaping_gamma"] == src["gamma"]
+    assert dict(saved)["env_kwargs"]["action_repeat"] == src["env_kwargs"]["action_repeat"] == 5

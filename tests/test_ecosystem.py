@@ -5,7 +5,6 @@ convention. The clients are dev dependencies (pyproject's [ecosystem] extra)."""
 from __future__ import annotations
 
 import importlib.util
-import subprocess
 import sys
 from pathlib import Path
 
@@ -186,37 +185,6 @@ def test_zoo_file_is_generated_from_our_configs():
         tp.zoo_hyperparams("SMAGrip-v0", tp.load_config(str(ROOT / "configs" / "ppo.yaml"), "SMAGrip-v0"))
 
 
-def _zoo(module: str, *args: str, cwd: Path) -> subprocess.CompletedProcess:
-    proc = subprocess.run([sys.executable, "-m", module, "--algo", "ppo", "--env", "SMAGrip-v0",
-                           "--gym-packages", "sma_grip_env", "--num-threads", "1", *args],
-                          cwd=str(cwd), capture_output=True, text=True, timeout=300)
-    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-3000:]
-    return proc
-
-
-@pytest.mark.slow
-def test_zoo_trains_with_the_generated_file_and_enjoy_loads_the_result(tmp_path):
-    """python -m rl_zoo3.train -conf configs/zoo/ppo.yml for 512 steps (rollout sizes
-    overridden to fit), then rl_zoo3.enjoy on the saved agent; the saved model carries the
-    file's hyperparameters as the zoo interpreted them, and the env kwargs with the shaping."""
-    import torch.nn as nn
-    from stable_baselines3 import PPO
-
-    _zoo("rl_zoo3.train", "-conf", str(ROOT / "configs" / "zoo" / "ppo.yml"), "-n", "512", "--seed", "0",
-         "--hyperparams", "n_envs:2", "n_steps:128", "batch_size:64", "n_epochs:1", "-f", "logs",
-         "--eval-freq", "-1", cwd=tmp_path)
-    run = tmp_path / "logs" / "ppo" / "SMAGrip-v0_1"
-    model = PPO.load(run / "SMAGrip-v0.zip", device="cpu")
-    src = yaml.safe_load((ROOT / "configs" / "ppo-scratch.yaml").read_text())["SMAGrip-v0"]
-    assert model.gamma == src["gamma"] and model.gae_lambda == src["gae_lambda"] and model.n_steps == 128
-    assert model.lr_schedule(1.0) == src["learning_rate"] and model.lr_schedule(0.0) == 0.0   # "lin_<lr>"
-    assert model.use_sde and model.sde_sample_freq == src["algo_kwargs"]["sde_sample_freq"]
-    assert model.policy.net_arch == src["policy_kwargs"]["net_arch"] and model.policy.activation_fn is nn.Tanh
-    assert (run / "SMAGrip-v0" / "vecnormalize.pkl").is_file()
-    saved = yaml.unsafe_load((run / "SMAGrip-v0" / "config.yml").read_text())
-    assert dict(saved)["env_kwargs"]["reward"]["shaping_gamma"] == src["gamma"]
-    assert dict(saved)["env_kwargs"]["action_repeat"] == src["env_kwargs"]["action_repeat"] == 5
-
-    out = _zoo("rl_zoo3.enjoy", "-f", "logs", "--exp-id", "1", "-n", "120", "--no-render", "--deterministic",
-               "--env-kwargs", "n_cycles:1", "max_episode_s:1.0", cwd=tmp_path).stdout
-    assert "Episode Length 10" in out and "Mean reward" in out   # 1 s of 100 ms decisions
+# rl_zoo3.train with configs/zoo/ppo.yml and rl_zoo3.enjoy on its result: the zoo snippet of
+# docs/ecosystem.md, run as shown and its saved model checked by tests/test_docs.py
+# (`check_zoo_run`: the file's hyperparameters as the zoo interpreted them, the env kwargs).

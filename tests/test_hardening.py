@@ -201,12 +201,6 @@ def test_time_limit_is_max_episode_s_for_any_dt(dt_s):
 
 
 # ------------------------------------------------------------------ 8, 9. CLI: one line, exit 2, no file left
-def _cli(argv, cwd):
-    env = dict(os.environ, PYTHONPATH=str(ROOT))
-    return subprocess.run([sys.executable, "-m", "sma_grip_env", *argv], cwd=cwd, env=env, capture_output=True,
-                          text=True, timeout=300)
-
-
 @pytest.mark.parametrize("argv", [
     ["simulate", "--current", "1e200", "--on-time", "1", "--duration", "1", "--out", "o.csv"],
     ["simulate", "--current", "1e6", "--on-time", "1", "--duration", "1", "--out", "o.csv"],
@@ -220,11 +214,21 @@ def _cli(argv, cwd):
     ["coil-design", "--force-austenite", "10", "--force-martensite", "2", "--stroke", "1e300", "--wire-diameter",
      "0.391", "--coil-diameter", "1.961"],
 ], ids=lambda a: " ".join(a[:2]) + " " + a[-1])
-def test_cli_failures_are_one_line_and_leave_nothing(tmp_path, argv):
-    r = _cli(argv, tmp_path)
-    assert r.returncode == 2, (r.stdout, r.stderr)
-    assert r.stderr.count("\n") == 1 and r.stderr.startswith("sma-grip: error:"), r.stderr
-    assert "Traceback" not in r.stderr
+def test_cli_failures_are_one_line_and_leave_nothing(tmp_path, argv, capsys, monkeypatch):
+    """In this process (``cli.main``, what ``sma-grip`` and ``python -m sma_grip_env`` call;
+    tests/test_cli.py runs both entry points as subprocesses): an exception escaping main
+    would fail the test, so "no traceback" is "main returned"."""
+    from sma_grip_env.cli import main
+
+    monkeypatch.chdir(tmp_path)
+    try:
+        code = main(argv)
+    except SystemExit as e:      # argparse's own errors
+        code = e.code
+    err = capsys.readouterr().err
+    assert code == 2, err
+    assert err.count("\n") == 1 and err.startswith("sma-grip: error:"), err
+    assert "Traceback" not in err
     assert list(tmp_path.iterdir()) == []   # nothing written, nothing half-written
 
 
