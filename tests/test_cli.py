@@ -105,6 +105,7 @@ def test_simulate_reference_short(tmp_path):
     assert header == HEADER and len(rows) == 21
 
 
+@pytest.mark.slow
 def test_simulate_plot_writes_png(tmp_path, capsys):
     out, png = tmp_path / "run.csv", tmp_path / "plots" / "run.png"
     png.parent.mkdir()
@@ -356,6 +357,7 @@ def test_subprocess_user_error_has_no_traceback(launcher, tmp_path):
     assert_user_error(proc.returncode, proc.stderr)
 
 
+@pytest.mark.slow
 def test_subprocess_module_json_stdout_is_pure():
     proc = run([sys.executable, "-m", "sma_grip_env", *DESIGN_2, "--json"])
     assert proc.returncode == 0, proc.stderr

@@ -166,6 +166,7 @@ def test_optimal_replays_its_plan_exactly(default_runs):
 OLD_FAMILY_BOUND_S = 20.1667
 
 
+@pytest.mark.slow
 def test_optimal_preheat_widens_the_family(default_runs):
     """The widened family (the knife-edge bisection; the pre-heat at the end of the opening only
     with ``preheat=True``, never chosen on the default env) is better than the old one on the

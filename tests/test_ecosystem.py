@@ -75,6 +75,7 @@ def test_torchrl_gymenv_by_id_passes_check_env_specs_and_reads_cost():
     _torchrl_rollout_matches_gymnasium(td, SHORT, seed=3)
 
 
+@pytest.mark.slow
 def test_torchrl_gymenv_num_envs_and_gymwrapper_of_the_native_vector_env():
     """GymEnv(id, num_envs=4) (TorchRL's AsyncVectorEnv of our single env) and GymWrapper of
     our native vector env: check_env_specs, and rollouts across an autoreset; on the native

@@ -66,6 +66,7 @@ def test_env_checkers_pass_without_warnings(env_id, kwargs):
     env.close()
 
 
+@pytest.mark.slow
 def test_make_registered_id_in_fresh_subprocess():
     code = (
         "import gymnasium as gym\n"
@@ -378,6 +379,7 @@ def test_grip_cycles_metrics_and_termination(env_id):
 
 @pytest.mark.parametrize("randomization", [False, True], ids=["nominal", "randomized"])
 @pytest.mark.parametrize("env_id", ENV_IDS)
+@pytest.mark.slow
 def test_cycle_energy_time_above_and_peak_recomputed(env_id, randomization):
     """energy_J = sum of i^2 R dt over the cycle (R from the pre-step xi; with a phase-dependent
     resistance, xi moves monotonically inside a step, so the integral lies between the sums
@@ -456,6 +458,7 @@ def test_explicit_T_max_and_damage_termination():
 
 
 # ---------------------------------------------------------------- 8. rendering
+@pytest.mark.slow
 def test_rgb_array_render_needs_no_display():
     code = (
         "import sys, numpy as np, gymnasium as gym\n"
@@ -487,6 +490,7 @@ def test_rgb_array_render_in_process():
     assert env.unwrapped._renderer is None
 
 
+@pytest.mark.slow
 def test_no_render_mode_does_no_rendering_work():
     code = (
         "import sys, numpy as np, gymnasium as gym\n"
@@ -530,6 +534,7 @@ def _ppo(env, **kw):
     return model
 
 
+@pytest.mark.slow
 def test_ppo_on_single_env():
     env = gym.make("sma_grip_env:SMAGrip-v0", max_episode_s=0.5, **FAST)  # 25-step episodes
     model = _ppo(env)

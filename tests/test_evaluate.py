@@ -46,6 +46,7 @@ def test_list(capsys):
         assert name in out
 
 
+@pytest.mark.slow
 def test_json_schema_and_table(tmp_path, capsys):
     path = tmp_path / "out" / "summary.json"
     path.parent.mkdir()

@@ -96,6 +96,7 @@ def test_order_scalar_non_autonomous(name, order):
 
 
 @pytest.mark.parametrize("jscale", [0.5, 0.0, 2.0])
+@pytest.mark.slow
 def test_ros2_order_two_with_approximate_jacobian(jscale):
     """ROS2 is a W-method: order 2 for ANY Jacobian approximation (here 0.5x, 0 and 2x the exact
     one), which system.py relies on (its finger Jacobian omits gravity and Coriolis)."""
@@ -103,6 +104,7 @@ def test_ros2_order_two_with_approximate_jacobian(jscale):
     assert abs(orders[-1] - 2) < 0.1, orders
 
 
+@pytest.mark.slow
 def test_ros2_dfdt_term_is_used_and_helps():
     """The f_t terms (t as an extra state): on a stiff forced problem (lam = -200, h = 0.05)
     they change the result and make it more accurate."""
@@ -129,6 +131,7 @@ def test_order_vector_oscillator(name, order, ns):
     assert abs(orders[-1] - order) < 0.1, orders
 
 
+@pytest.mark.slow
 def test_ros2_single_step_stability_function():
     """ROS2 on y' = lam y, z = h lam: R(z) = (1 + (1 - 2g) z + (g^2 - 2g + 1/2) z^2)/(1 - g z)^2,
     g = 1 + 1/sqrt(2), derived here from the scheme; |R| < 1 for z < 0 and, since
@@ -143,6 +146,7 @@ def test_ros2_single_step_stability_function():
             assert abs(R) < 1
 
 
+@pytest.mark.slow
 def test_stiff_stability_ros2_bounded_rk4_blows_up():
     """h lam = -1e4: ROS2 (L-stable) and implicit Euler decay, explicit RK4 explodes."""
     A = np.array([[-1e4]])

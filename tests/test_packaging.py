@@ -54,6 +54,7 @@ print("ok")
 """
 
 
+@pytest.mark.slow
 def test_env_works_without_the_extras():
     out = subprocess.run([sys.executable, "-c", _SCRIPT], capture_output=True, text=True, cwd=ROOT, timeout=300)
     assert out.returncode == 0, out.stderr[-2000:]

@@ -138,6 +138,7 @@ class FlakyThermostat(ThermostatController):
         return super()._current(obs, phase, start)
 
 
+@pytest.mark.slow
 def test_failure_reported_by_seed_then_resumed(local_ray, tmp_path):
     from sma_grip_env.envs.vector_env import SMAGripVectorEnv
 
@@ -177,6 +178,7 @@ def test_cli_errors(extra, message, capsys):
     assert code == 2 and err.count("\n") == 1 and message in err and "Traceback" not in err
 
 
+@pytest.mark.slow
 def test_core_does_not_import_ray():
     """Issue 17: the env, the evaluation and the CLI's serial path run without Ray."""
     import subprocess

@@ -111,6 +111,7 @@ def _compare_with_reference(current, on_s, duration_s):
     return a, b, dT, dth, dF
 
 
+@pytest.mark.slow
 def test_fixed_step_matches_reference_thesis_2A_8s():
     """Fixed-step default scene (ROS2, h = 5 ms, exact thermal step) against the solve_ivp
     reference (LSODA, rtol 1e-9) on the thesis run, 2 A for 8 s, 10 s: max |dT| < 0.01 K,

@@ -61,6 +61,7 @@ def test_adversarial_actions_keep_the_invariants(preset, action):
 
 
 @pytest.mark.parametrize("preset", ["thesis", "default"])
+@pytest.mark.slow
 def test_1kHz_pwm_at_dt_1ms(preset):
     """Current toggling 0 <-> 10 A every 1 ms step (dt = 1e-3) for 2 s, 8 wires h 1-1000."""
     model = ST.convection_batch(PRESETS[preset], 8, 1.0, 1000.0)
@@ -206,6 +207,7 @@ def test_explicit_schemes_diverge_past_their_limit_where_ros2_is_stable():
         assert ok, (h, err)
 
 
+@pytest.mark.slow
 def test_predicted_limits_from_the_jacobian():
     """The linear-stability prediction (eigenvalues of the finger Jacobian along the run) gives
     RK4 2.785/|lam| and Euler 2/|lam| for the stiffest, real eigenvalue lam ~ -1916 1/s, and the

@@ -161,6 +161,7 @@ def test_sac_from_the_same_script(tmp_path):
         tp.PPOConfig(**{**cfg["SMAGrip-v0"], "algo": "DQN"})
 
 
+@pytest.mark.slow
 def test_behaviour_cloning_warm_start_fits_the_controller(tmp_path):
     """--bc-from: the cloned actor reproduces the demonstrating controller's actions (small
     MSE in action space), the clone is evaluated at timestep 0, and the critic warm-up runs."""

@@ -357,6 +357,7 @@ def test_make_vec_sync_matches_native():
     sync.close()
 
 
+@pytest.mark.slow
 def test_async_vector_env_spawn():
     kw = dict(scene="fast", max_episode_s=0.2)
     fns = [functools.partial(make_registered_env, "sma_grip_env:SMAGrip-v0", **kw)] * 2
