@@ -31,7 +31,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -227,6 +227,27 @@ def _pack(state: State, model: Model, B: int) -> np.ndarray:
     return np.ascontiguousarray(np.concatenate(parts, axis=-1), dtype=float)
 
 
+_DIRECT: dict[int, tuple[Model, Any]] = {}
+
+
+def _step_kernel_for(model: Model, args: tuple) -> Any:
+    """:func:`_step_kernel`'s compiled entry point for ``model``: numba's per-call typing of the
+    model's NamedTuples of arrays costs ~1.5 ms, 30x the step itself. Every other argument of
+    :func:`step_with_energy_terms` is a fresh writeable C-contiguous float64 array or a
+    scalar of fixed type, so the model decides the signature: the entry point is looked up
+    once per model object (the same machine code the dispatcher would call)."""
+    hit = _DIRECT.get(id(model))
+    if hit is not None and hit[0] is model:
+        return hit[1]
+    _step_kernel.compile(tuple(_step_kernel.typeof_pyval(a) for a in args))   # or load from the cache
+    cres = _step_kernel.overloads.get(tuple(_step_kernel.typeof_pyval(a) for a in args))
+    entry = _step_kernel if cres is None else cres.entry_point
+    if len(_DIRECT) >= 64:
+        _DIRECT.clear()
+    _DIRECT[id(model)] = (model, entry)
+    return entry
+
+
 def step_with_energy_terms(state: State, current_A, dt_s: float, model: Model) -> tuple[State, np.ndarray, np.ndarray]:
     """Advance by one control step at constant current; returns (state, joule_J,
     convected_J): the electrical energy of the step and the heat its enthalpy sub-steps
@@ -240,13 +261,14 @@ def step_with_energy_terms(state: State, current_A, dt_s: float, model: Model) -
     T = np.array(state.T_K, dtype=float).reshape(B)
     xi = np.array(state.xi, dtype=float).reshape(B)
     Y = _pack(state, model, B)
-    cur = np.ascontiguousarray(np.broadcast_to(np.asarray(current_A, dtype=float), shape).reshape(B))
+    cur = np.array(np.broadcast_to(np.asarray(current_A, dtype=float), shape).reshape(B), dtype=float)
     joule = np.empty(B)
     conv = np.empty(B)
     sc = model.scene
-    _step_kernel(T, xi, Y, cur, float(dt_s), n_substeps(dt_s, model), model.thermal, model.kinetics, model.finger,
-                 model.force, sc.finger_dynamics, Integrator[sc.integrator], sc.coriolis, model.relax,
-                 model.linear_thermal, joule, conv)
+    args = (T, xi, Y, cur, float(dt_s), n_substeps(dt_s, model), model.thermal, model.kinetics, model.finger,
+            model.force, sc.finger_dynamics, Integrator[sc.integrator], sc.coriolis, model.relax, model.linear_thermal,
+            joule, conv)
+    _step_kernel_for(model, args)(*args)
     q = Y[:, 0:3]
     thv = Y[:, 6:9] if model.relax else fg.theta_from_q(q)
     new = State(T_K=T.reshape(shape), xi=xi.reshape(shape), q=q.reshape(shape + (3,)),
