@@ -35,7 +35,7 @@ from scipy.integrate import solve_ivp
 from . import system as S
 from .physics import kinetics as kn
 from .physics import thermal
-from .physics._jit import njit
+from .physics._jit import entry_point, njit
 
 
 @njit
@@ -57,10 +57,7 @@ def _direct(dispatcher, *args):
     per-call type resolution: solve_ivp calls the right-hand side ~10^5 times, and typing its
     NamedTuples of arrays cost ~80 % of the reference run. The same machine code, so the same
     numbers; ``z`` made contiguous, as the compiled signature assumes."""
-    dispatcher(0.0, np.zeros(args[0]), *args[1:])       # compile, or load from the cache
-    tys = tuple(dispatcher.typeof_pyval(a) for a in (0.0, np.zeros(args[0]), *args[1:]))
-    cres = dispatcher.overloads.get(tys)
-    entry = dispatcher if cres is None else cres.entry_point
+    entry = entry_point(dispatcher, (0.0, np.zeros(args[0]), *args[1:]))
     return lambda t, z, *a: entry(t, np.ascontiguousarray(z, dtype=float), *a)
 
 

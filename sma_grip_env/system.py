@@ -42,7 +42,7 @@ from .physics import finger as fg
 from .physics import kinetics as kn
 from .physics import tendon as td
 from .physics import thermal
-from .physics._jit import njit
+from .physics._jit import entry_point, njit
 from .physics.dynamics import finger_dfdt, finger_jac, finger_rhs
 from .physics.tendon import ForceK, tendon_1, tendon_force_1, tendon_force_of_excursion_1
 from .scenes import SCENES, Scene, get_scene
@@ -239,9 +239,7 @@ def _step_kernel_for(model: Model, args: tuple) -> Any:
     hit = _DIRECT.get(id(model))
     if hit is not None and hit[0] is model:
         return hit[1]
-    _step_kernel.compile(tuple(_step_kernel.typeof_pyval(a) for a in args))   # or load from the cache
-    cres = _step_kernel.overloads.get(tuple(_step_kernel.typeof_pyval(a) for a in args))
-    entry = _step_kernel if cres is None else cres.entry_point
+    entry = entry_point(_step_kernel, args)
     if len(_DIRECT) >= 64:
         _DIRECT.clear()
     _DIRECT[id(model)] = (model, entry)

@@ -208,11 +208,10 @@ def _rollout_kernel(th, kin, fm, fo, tkk, n_sub, dynamic, method, coriolis, rela
     n_bf = len(tk.BOOK_FLOAT)
     bf = np.zeros((B, n_bf))
     bi = np.zeros((B, len(tk.BOOK_INT)), dtype=np.int64)
-    o = np.full((B, len(tk.OUTPUTS)), np.nan)
+    oe = np.empty(len(tk.OUTPUTS))     # a step's outputs (the metrics read only where it wrote them)
     ex_prev = np.empty(B)
     ex_best = np.empty(B)
     k_best = np.zeros(B, dtype=np.int64)
-    after = np.zeros(B, dtype=np.bool_)
     dead = np.zeros(B, dtype=np.bool_)
     ids = np.arange(B)
     for e in range(B):
@@ -244,7 +243,6 @@ def _rollout_kernel(th, kin, fm, fo, tkk, n_sub, dynamic, method, coriolis, rela
             o_lev = _overlap_1(t0, t1, s[C_T_ON], s[C_T_END])
             heat = I_max * math.sqrt((o_full + s[C_LEVEL] * s[C_LEVEL] * o_lev) / dt)
             af = t0 >= s[C_T_END] - 1e-9
-            after[e] = af
             grip = tk.grip_command_1(phase)
             if grip:
                 if af:
@@ -276,7 +274,6 @@ def _rollout_kernel(th, kin, fm, fo, tkk, n_sub, dynamic, method, coriolis, rela
                 x[j] = y1[j]
             ex = fg.excursion_1(x[0], x[1] - x[0], x[2] - x[1], fs.r_m)
             F = tendon_1(ex, x1, fo)[0]
-            oe = o[e]
             tk.advance_1(tkk, bf[e], bi[e], ex_prev[e], T_prev, ex, F, T1, joule, oe)
             new_phase = bi[e, tk.I_PHASE]
             if phase == tk.CLOSING and new_phase == tk.HOLDING:

@@ -46,6 +46,18 @@ njit = nb.njit(cache=True, nogil=True, error_model="numpy")
 # env step, whose cold compile took ~60 s instead of ~20 s.
 njit_inline = nb.njit(cache=True, nogil=True, inline="always", error_model="numpy")
 
+def entry_point(dispatcher, args):
+    """``dispatcher``'s compiled function for the types of ``args`` (compiled or loaded from the
+    cache first), to call without numba's per-call type resolution — which for NamedTuples of
+    arrays costs far more than a small kernel (a step, an ODE right-hand side). The same machine
+    code the dispatcher would run; the caller guarantees that later arguments have the same
+    types (array layout, dtype and writeability included)."""
+    tys = tuple(dispatcher.typeof_pyval(a) for a in args)
+    dispatcher.compile(tys)
+    cres = dispatcher.overloads.get(tys)
+    return dispatcher if cres is None else cres.entry_point
+
+
 # Batch drivers whose items are independent (the vector env's step) run their loop with
 # ``prange`` over numba's threads.
 njit_parallel = nb.njit(cache=True, nogil=True, parallel=True, error_model="numpy")
