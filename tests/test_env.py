@@ -626,7 +626,35 @@ def _branch_returns(gamma, branch_cycle, branch_phase, lingerers, **kw):
     """Discounted returns (agent discount ``gamma``) from the first step of ``branch_phase`` in
     cycle ``branch_cycle`` of the tuned thermostat's episode: finishing with the thermostat,
     and each lingering policy (never completing the episode); also every reward of the live
-    steps. The env is deterministic and pickles, so every branch starts from the same state."""
+    steps. The rewards do not depend on ``gamma``: each branch's are simulated once
+    (:func:`_branch_rewards`) and discounted here."""
+    key = (branch_cycle, branch_phase, tuple(lingerers))
+    if kw or key not in _BRANCHES:
+        branches = _branch_rewards(branch_cycle, branch_phase, lingerers, **kw)
+        if kw:
+            return _discounted(gamma, branches)
+        _BRANCHES[key] = branches
+    return _discounted(gamma, _BRANCHES[key])
+
+
+_BRANCHES: dict = {}
+
+
+def _discounted(gamma, branches):
+    returns, steps = {}, {}
+    for name, rewards in branches.items():
+        G = 0.0
+        for k, r in enumerate(rewards):
+            G += gamma**k * r
+        returns[name], steps[name] = G, len(rewards)
+    return returns, np.concatenate(list(branches.values())), steps
+
+
+def _branch_rewards(branch_cycle, branch_phase, lingerers, **kw):
+    """Every reward from the first step of ``branch_phase`` in cycle ``branch_cycle`` of the
+    tuned thermostat's episode to the episode's end, per branch: finishing with the thermostat
+    (``"finish"``) and each lingering policy (asserted never to complete the episode). The env
+    is deterministic and pickles, so every branch starts from the same state."""
     from sma_grip_env.controllers import make_controller
 
     env = gym.make("sma_grip_env:SMAGrip-v0", **kw)
@@ -637,22 +665,20 @@ def _branch_returns(gamma, branch_cycle, branch_phase, lingerers, **kw):
         obs, _, _, _, info = env.step(ctrl.act(obs))
         phase, cycles = info["phase"], cycles + ("cycle" in info)
     snap = pickle.dumps((env, ctrl, obs))
-    returns, rewards, steps = {}, [], {}
+    branches = {}
     for name, policy in [("finish", None), *lingerers.items()]:
         env, ctrl, obs = pickle.loads(snap)
-        G, k = 0.0, 0
+        rewards = []
         while True:
             a = ctrl.act(obs) if policy is None else policy(obs)
             obs, r, te, tr, info = env.step(a)
             rewards.append(r)
-            G += gamma**k * r
-            k += 1
             if te or tr:
                 break
         finished = info["episode_metrics"]["cycles_completed"] == env.unwrapped.config.n_cycles
         assert finished == (policy is None), name
-        returns[name], steps[name] = G, k
-    return returns, np.array(rewards), steps
+        branches[name] = np.array(rewards)
+    return branches
 
 
 def _hover(target):
@@ -666,6 +692,7 @@ def _hover(target):
 LINGER = {"off": lambda obs: np.array([-1.0], dtype=np.float32), "hover 0.95": _hover(0.95), "hover 0.7": _hover(0.7)}
 
 
+@pytest.mark.xdist_group("linger")     # one worker simulates the branches once for every gamma
 @pytest.mark.parametrize("gamma", [0.9, 0.99, 0.998, 1.0])
 def test_default_reward_never_pays_for_lingering(gamma):
     """Issue 18: the registered env's reward is right for an agent with any discount. From the

@@ -35,10 +35,11 @@ the current at release):
    (not with ``release_interlock``). The wire warms below As, where xi is frozen, while the
    finger's lag keeps it moving to the open threshold.
 
-Every candidate is simulated with the env's own compiled step
-(:func:`sma_grip_env.system.step_env_1`) and bookkeeping (:func:`sma_grip_env.envs.task.advance_1`)
-at the env's ``dt`` from the env's actual state at the grip command, all candidates of a
-batch step by step together in one compiled loop (:func:`rollout`, :func:`_rollout_kernel`).
+Every candidate is simulated by the env core's own compiled transition
+(:func:`sma_grip_env.envs.kernel.transition_1`: the physics step and the bookkeeping that the
+env step runs) on the env's packed parameters, at the env's ``dt`` from the env's actual
+state at the grip command, the candidates held as env rows of the kernel's buffers and
+stepped together in one compiled loop (:func:`rollout`, :func:`_rollout_kernel`).
 Objective: the cycle time the env will measure (whole steps), ties broken by the open
 threshold crossing interpolated within the step. Constraints: ``T <= T_max`` on every
 step, the finger above the hold threshold on every step of the hold, closed within the
@@ -88,8 +89,8 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from .. import system as S
+from ..envs import kernel as K
 from ..envs import task as tk
-from ..integrators import Integrator
 from ..params import KELVIN_OFFSET
 from ..params.base import ParameterError
 from ..physics import finger as fg
@@ -186,38 +187,33 @@ def _overlap_1(a0, a1, b0, b1):
 
 
 @njit
-def _rollout_kernel(th, kin, fm, fo, tkk, n_sub, dynamic, method, coriolis, relax, linear, T0, xi0, Y0, sched,
-                    bound, max_steps, prune, record, rec, n_rec, res, end_T, end_xi, end_Y):
+def _rollout_kernel(P, Pe, X, XI, sched, bound, max_steps, prune, record, rec, n_rec, res):
     """Every candidate of :func:`rollout` through one cycle, step by step together (the
-    pruning bound is shared): each step the candidate's current (its schedule, the hold
-    regulation's exact current, the pre-heat), the env's physics step
-    (:func:`sma_grip_env.system.step_env_1`, parameter set 0) and the env's bookkeeping
-    (:func:`sma_grip_env.envs.task.advance_1`, a one-cycle task), then the planner's
-    constraints. Writes ``res`` (B, len(R_FIELDS)), the end states and, with ``record``, the
-    currents (``rec``, ``n_rec``). Returns 0, or 1 if a current was not finite."""
-    B = T0.shape[0]
+    pruning bound is shared). ``X`` / ``XI``: one env row per candidate in the env kernel's
+    layout (:class:`sma_grip_env.envs.kernel.Buffers`, the start state and a new book), ``P`` /
+    ``Pe`` the env's packed parameters (:func:`sma_grip_env.envs.kernel.pack_shared`, one
+    parameter set). Each step: the candidate's current (its schedule, the hold regulation's
+    exact current, the pre-heat), the env core's transition
+    (:func:`sma_grip_env.envs.kernel.transition_1`: the env's physics step and bookkeeping,
+    a one-cycle task), then the planner's constraints. Writes ``res`` (B, len(R_FIELDS)), the
+    rows of ``X`` (each candidate's last state: at the open crossing when it finished) and,
+    with ``record``, the currents (``rec``, ``n_rec``). Returns 0, or 1 if a current was not
+    finite."""
+    fm, fo, tkk, stp = K._shared_params(P)
+    th, kin = K._env_params(Pe, 0)
+    B = X.shape[0]
     dt = tkk.dt_s
     I_max = tkk.I_max_A
+    n_sub = stp.n_substeps
+    linear = stp.linear_thermal
     h_sub = dt / n_sub
-    fs = fg.scalar_model(fm)
-    p0 = np.int64(0)    # parameter set 0, typed as system._step_kernel passes it (one compiled step_env_1)
-    ny = Y0.shape[1]
-    T = T0.copy()
-    xi = xi0.copy()
-    Y = Y0.copy()
-    n_bf = len(tk.BOOK_FLOAT)
-    bf = np.zeros((B, n_bf))
-    bi = np.zeros((B, len(tk.BOOK_INT)), dtype=np.int64)
-    oe = np.empty(len(tk.OUTPUTS))     # a step's outputs (the metrics read only where it wrote them)
     ex_prev = np.empty(B)
     ex_best = np.empty(B)
     k_best = np.zeros(B, dtype=np.int64)
     dead = np.zeros(B, dtype=np.bool_)
     ids = np.arange(B)
     for e in range(B):
-        bf[e, tk.B_CLOSE_LATENCY] = np.nan
-        bf[e, tk.B_PEAK_T] = T[e]
-        ex_prev[e] = fg.excursion_1(Y[e, 0], Y[e, 1] - Y[e, 0], Y[e, 2] - Y[e, 1], fs.r_m)
+        ex_prev[e] = K._excursion(X[e], fm.r_m)
         ex_best[e] = ex_prev[e]
         res[e, R_CT] = math.inf
         res[e, R_SCORE] = math.inf
@@ -237,26 +233,30 @@ def _rollout_kernel(th, kin, fm, fo, tkk, n_sub, dynamic, method, coriolis, rela
         for a in range(n):
             e = ids[a]
             s = sched[e]
-            x = Y[e]
-            phase = bi[e, tk.I_PHASE]
+            x = X[e]
+            bf = x[K.X_BOOK:K.X_ACTION]
+            bi = XI[e]
+            oe = x[K.X_OUT:]
+            phase = bi[tk.I_PHASE]
             o_full = _overlap_1(t0, t1, 0.0, s[C_T_ON])
             o_lev = _overlap_1(t0, t1, s[C_T_ON], s[C_T_END])
             heat = I_max * math.sqrt((o_full + s[C_LEVEL] * s[C_LEVEL] * o_lev) / dt)
             af = t0 >= s[C_T_END] - 1e-9
             grip = tk.grip_command_1(phase)
+            T_prev = x[K.X_T]
             if grip:
                 if af:
                     Tc = s[C_T_CLOSE]
                     target = Tc if (phase == tk.CLOSING and np.isfinite(Tc)) else s[C_T_HOLD]
-                    F_now = tendon_1(ex_prev[e], xi[e], fo)[0]
-                    cur = _hold_current_1(th, kin, T[e], xi[e], F_now, target, I_max, h_sub, n_sub, linear)
+                    F_now = tendon_1(ex_prev[e], x[K.X_XI], fo)[0]
+                    cur = _hold_current_1(th, kin, T_prev, x[K.X_XI], F_now, target, I_max, h_sub, n_sub, linear)
                     if cur > 0.0:
                         res[e, R_ENGAGED] = 1.0
-                    res[e, R_MIN_T] = min(res[e, R_MIN_T], T[e])
+                    res[e, R_MIN_T] = min(res[e, R_MIN_T], T_prev)
                 else:
                     cur = heat
             elif phase == tk.OPENING:
-                tp = bf[e, tk.B_T_PHASE]
+                tp = bf[tk.B_T_PHASE]
                 cur = I_max * math.sqrt(_overlap_1(tp, tp + dt, s[C_PRE0], s[C_PRE1]) / dt)
             else:
                 cur = 0.0
@@ -265,23 +265,15 @@ def _rollout_kernel(th, kin, fm, fo, tkk, n_sub, dynamic, method, coriolis, rela
             if record:
                 rec[e, n_rec[e]] = cur
                 n_rec[e] += 1
-            T_prev = T[e]
-            T1, x1, y1, joule, _ = S.step_env_1(T_prev, xi[e], x.copy(), cur, dt, n_sub, p0, th, kin, fs, fo, dynamic,
-                                                method, coriolis, relax, linear)
-            T[e] = T1
-            xi[e] = x1
-            for j in range(ny):
-                x[j] = y1[j]
-            ex = fg.excursion_1(x[0], x[1] - x[0], x[2] - x[1], fs.r_m)
-            F = tendon_1(ex, x1, fo)[0]
-            tk.advance_1(tkk, bf[e], bi[e], ex_prev[e], T_prev, ex, F, T1, joule, oe)
-            new_phase = bi[e, tk.I_PHASE]
+            finite, _, ex, _ = K.transition_1(x, bi, cur, th, kin, fm, fo, tkk, stp, oe)
+            T1 = x[K.X_T]
+            new_phase = bi[tk.I_PHASE]
             if phase == tk.CLOSING and new_phase == tk.HOLDING:
-                res[e, R_FC] = bf[e, tk.B_CLOSE_LATENCY]
+                res[e, R_FC] = bf[tk.B_CLOSE_LATENCY]
             in_hold = phase == tk.HOLDING
             if in_hold:
                 res[e, R_MARGIN] = min(res[e, R_MARGIN], ex - tkk.hold_m)
-            d = T1 > tkk.T_max_K
+            d = T1 > tkk.T_max_K or not finite
             if in_hold and ex < tkk.hold_m:
                 res[e, R_HOLD_FAILED] = 1.0
                 d = True
@@ -300,10 +292,6 @@ def _rollout_kernel(th, kin, fm, fo, tkk, n_sub, dynamic, method, coriolis, rela
                 res[e, R_OL] = oe[tk.O_METRICS + 1]
                 res[e, R_PK] = oe[tk.O_METRICS + 3]
                 res[e, R_EN] = oe[tk.O_METRICS + 5]
-                end_T[e] = T1
-                end_xi[e] = x1
-                for j in range(ny):
-                    end_Y[e, j] = x[j]
                 if prune:
                     best = min(best, ct + s[C_OFFSET])
             dead[e] = d or done
@@ -312,7 +300,7 @@ def _rollout_kernel(th, kin, fm, fo, tkk, n_sub, dynamic, method, coriolis, rela
         m = 0
         for a in range(n):
             e = ids[a]
-            if not (dead[e] or bf[e, tk.B_T_CYCLE] + sched[e, C_OFFSET] > best + 1e-9):
+            if not (dead[e] or X[e, K.X_BOOK + tk.B_T_CYCLE] + sched[e, C_OFFSET] > best + 1e-9):
                 ids[m] = e
                 m += 1
         n = m
@@ -353,26 +341,19 @@ def rollout(task: tk.Task, state0: S.State, t_on_s, T_hold_K, level=0.0, t_level
     if np.shape(model.thermal.T_amb_K)[0] != 1:
         raise ValueError("rollout: the task's model must hold one parameter set")
     task1 = task._replace(config=dataclasses.replace(cfg, n_cycles=1))
-    st = _batch_of(state0, B)
-    ny = 9 if model.relax else 6
-    Y0 = np.ascontiguousarray(np.concatenate([st.q, st.qd, st.theta_v][:ny // 3], axis=1))
+    buf = K.new_buffers(B)
+    K.put_envs(buf, np.arange(B), _batch_of(state0, B))
     max_steps = int(math.ceil(horizon_s / dt))
     rec = np.zeros((B, max_steps) if record else (0, 0))
     n_rec = np.zeros(B, dtype=np.int64)
     res = np.empty((B, len(R_FIELDS)))
-    end_T, end_xi, end_Y = np.full(B, np.nan), np.full(B, np.nan), np.full((B, ny), np.nan)
-    sc = model.scene
-    status = _rollout_kernel(model.thermal, model.kinetics, model.finger, model.force, tk.task_k(task1, dt),
-                             S.n_substeps(dt, model), sc.finger_dynamics, Integrator[sc.integrator], sc.coriolis,
-                             model.relax, model.linear_thermal, np.ascontiguousarray(st.T_K),
-                             np.ascontiguousarray(st.xi), Y0, sched, float(bound_s), max_steps, bool(prune),
-                             bool(record), rec, n_rec, res, end_T, end_xi, end_Y)
+    status = _rollout_kernel(K.pack_shared(task1, dt), K.pack_env(model.thermal, model.kinetics), buf.X, buf.XI,
+                             sched, float(bound_s), max_steps, bool(prune), bool(record), rec, n_rec, res)
     if status != 0:
         raise ParameterError("current must be finite")
-    q = end_Y[:, 0:3]
-    end = S.State(T_K=end_T, xi=end_xi, q=q, qd=end_Y[:, 3:6],
-                  theta_v=end_Y[:, 6:9] if model.relax else S.fg.theta_from_q(q))
     r = {f: res[:, j] for j, f in enumerate(R_FIELDS)}
+    end = S.State(*(np.where(np.isfinite(r["cycle_time_s"]).reshape((B,) + (1,) * (a.ndim - 1)), a, np.nan)
+                    for a in K.views(buf)[0]))
     for f in ("hold_engaged", "hold_failed"):
         r[f] = r[f] > 0.5
     return Rollout(**r, feasible=np.isfinite(r["cycle_time_s"]),

@@ -110,6 +110,43 @@ def _excursion(x, r):
 
 
 @njit
+def transition_1(x, bi, cur, thr, kinr, fm, fo, tkk, stp, o):
+    """The core's transition of one env over one physics step of ``dt_s`` at the current
+    ``cur`` (A), in place: the physics (:func:`sma_grip_env.system.step_env_1` with the env's
+    parameter set ``thr``, ``kinr``), the state written back into the env's float row ``x``
+    (:data:`STATE_SIZES` layout; without relaxation ``theta_v`` follows the joints), then the
+    bookkeeping (:func:`sma_grip_env.envs.task.advance_1` on the book in ``x`` and the int row
+    ``bi``) writing the step's outputs into ``o``. Returns ``(finite, ex_prev, ex, F)``: whether
+    the new state is finite, the tendon excursion before and after the step (m) and the tendon
+    force after it (N). The env step (:func:`env_step`: ``action_repeat`` of these at the
+    action's current) and the optimal planner's candidate rollouts
+    (:func:`sma_grip_env.controllers.optimal._rollout_kernel`) both step through it."""
+    relax = stp.relaxation
+    ny = 9 if relax else 6
+    T0 = x[X_T]
+    ex_prev = _excursion(x, fm.r_m)
+    T1, xi1, y, joule, _ = S.step_env_1(T0, x[X_XI], x[X_Q:X_Q + ny].copy(), cur, tkk.dt_s, stp.n_substeps, 0, thr,
+                                        kinr, fm, fo, stp.finger_dynamics, stp.integrator, stp.coriolis, relax,
+                                        stp.linear_thermal)
+    x[X_T] = T1
+    x[X_XI] = xi1
+    for j in range(ny):
+        x[X_Q + j] = y[j]
+    if not relax:
+        x[X_THV] = y[0]
+        x[X_THV + 1] = y[1] - y[0]
+        x[X_THV + 2] = y[2] - y[1]
+    finite = True
+    for j in range(N_STATE):
+        if not math.isfinite(x[j]):
+            finite = False
+    ex = _excursion(x, fm.r_m)
+    F = S.tendon_1(ex, xi1, fo)[0]
+    tk.advance_1(tkk, x[X_BOOK:X_ACTION], bi, ex_prev, T0, ex, F, T1, joule, o)
+    return finite, ex_prev, ex, F
+
+
+@njit
 def _env_step_one(e, Pe, X, XI, obs, fm, fo, tkk, stp):
     """Env ``e`` of :func:`env_step`; returns :data:`OK` or :data:`NON_FINITE`.
 
@@ -119,8 +156,6 @@ def _env_step_one(e, Pe, X, XI, obs, fm, fo, tkk, stp):
     physics step's bookkeeping pays ``shaping_gamma phi' - phi``; the ``(1 - shaping_gamma)
     phi`` of every inner step is paid back), so the agent's discount applies once per
     decision; a cycle that completes inside the step reports its metrics."""
-    relax = stp.relaxation
-    ny = 9 if relax else 6
     x = X[e]
     bi = XI[e]
     o = x[X_OUT:]
@@ -138,26 +173,12 @@ def _env_step_one(e, Pe, X, XI, obs, fm, fo, tkk, stp):
     xi1 = x[X_XI]
     cur_last = cur
     for k in range(stp.action_repeat):
-        T0 = x[X_T]
-        ex_prev = _excursion(x, fm.r_m)
         cur_last = 0.0 if stp.release_interlock and not tk.grip_command_1(bi[tk.I_PHASE]) else cur
-        T1, xi1, y, joule, _ = S.step_env_1(T0, x[X_XI], x[X_Q:X_Q + ny].copy(), cur_last, tkk.dt_s, stp.n_substeps,
-                                            0, thr, kinr, fm, fo, stp.finger_dynamics, stp.integrator, stp.coriolis,
-                                            relax, stp.linear_thermal)
-        x[X_T] = T1
-        x[X_XI] = xi1
-        for j in range(ny):
-            x[X_Q + j] = y[j]
-        if not relax:
-            x[X_THV] = y[0]
-            x[X_THV + 1] = y[1] - y[0]
-            x[X_THV + 2] = y[2] - y[1]
-        for j in range(N_STATE):
-            if not math.isfinite(x[j]):
-                status = NON_FINITE
-        ex = _excursion(x, fm.r_m)
-        F = S.tendon_1(ex, xi1, fo)[0]
-        tk.advance_1(tkk, x[X_BOOK:X_ACTION], bi, ex_prev, T0, ex, F, T1, joule, o)
+        finite, _, ex, F = transition_1(x, bi, cur_last, thr, kinr, fm, fo, tkk, stp, o)
+        if not finite:
+            status = NON_FINITE
+        T1 = x[X_T]
+        xi1 = x[X_XI]
         reward += o[tk.O_REWARD]
         cost += o[tk.O_COST]
         cycle_done = cycle_done or o[tk.O_CYCLE_DONE] > 0.5
