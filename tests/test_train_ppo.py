@@ -25,6 +25,13 @@ def _load_script():
 tp = _load_script()
 
 
+def _write_config(tmp_path, name="ppo.yaml", **entry):
+    """A one-entry (SMAGrip-v0) config file of the given keys; returns (its path, the entry)."""
+    path = tmp_path / name
+    path.write_text(yaml.safe_dump({"SMAGrip-v0": entry}))
+    return path, entry
+
+
 @pytest.mark.parametrize("env_id", ["SMAGrip-v0", "SMAGripThesis-v0"])
 def test_shipped_config_loads_with_floats(env_id):
     cfg = tp.load_config(str(ROOT / "configs" / "ppo.yaml"), env_id)
@@ -41,8 +48,7 @@ def test_shipped_config_loads_with_floats(env_id):
     ({"n_envs": 2, "n_timesteps": 10, "warm_start": {"controler": "optimal"}}, "warm_start"),
 ])
 def test_bad_config_is_rejected(tmp_path, entry, needle):
-    path = tmp_path / "ppo.yaml"
-    path.write_text(yaml.safe_dump({"SMAGrip-v0": entry}))
+    path, _ = _write_config(tmp_path, **entry)
     with pytest.raises(ValueError, match=needle):
         tp.load_config(str(path), "SMAGrip-v0")
     with pytest.raises(ValueError, match="no entry"):
@@ -61,12 +67,10 @@ def test_warm_start_from_the_config_and_command_line_overrides():
 
 
 def test_smoke_training_writes_the_run_folder(tmp_path):
-    cfg = {"SMAGrip-v0": {
+    path, entry = _write_config(tmp_path, "ppo.yaml", **{
         "n_envs": 4, "n_timesteps": 1024, "n_steps": 128, "batch_size": 256, "n_epochs": 1, "gamma": 0.99,
         "policy_kwargs": {"net_arch": [16], "activation_fn": "tanh", "log_std_init": -1.0},
-        "env_kwargs": {"n_cycles": 1, "max_episode_s": 8.0}}}
-    path = tmp_path / "ppo.yaml"
-    path.write_text(yaml.safe_dump(cfg))
+        "env_kwargs": {"n_cycles": 1, "max_episode_s": 8.0}})
     rc = tp.main(["--config", str(path), "--runs-dir", str(tmp_path / "runs"), "--run-name", "smoke",
                   "--eval-every", "512", "--eval-episodes", "2", "--checkpoint-every", "512", "--no-progress"])
     assert rc == 0
@@ -109,12 +113,10 @@ def test_reselection_keeps_the_best_candidate_on_fresh_episodes(tmp_path, monkey
                 "cycles": 3 * n_episodes, "episodes": n_episodes}
 
     monkeypatch.setattr(tp, "evaluate_policy", scripted)
-    cfg = {"SMAGrip-v0": {
+    path, entry = _write_config(tmp_path, "ppo.yaml", **{
         "n_envs": 2, "n_timesteps": 768, "n_steps": 64, "batch_size": 64, "n_epochs": 1, "gamma": 0.99,
         "policy_kwargs": {"net_arch": [8], "activation_fn": "tanh", "log_std_init": -1.0},
-        "env_kwargs": {"n_cycles": 1, "max_episode_s": 4.0}}}
-    path = tmp_path / "ppo.yaml"
-    path.write_text(yaml.safe_dump(cfg))
+        "env_kwargs": {"n_cycles": 1, "max_episode_s": 4.0}})
     res = tp.train(tp.parse_args(["--config", str(path), "--runs-dir", str(tmp_path), "--run-name", "r",
                                   "--randomize", "--eval-every", "256", "--eval-episodes", "2",
                                   "--reselect-episodes", "5", "--reselect-top", "2", "--no-progress"]))
@@ -140,13 +142,11 @@ def test_reselection_keeps_the_best_candidate_on_fresh_episodes(tmp_path, monkey
 def test_sac_from_the_same_script(tmp_path):
     """algo: SAC in the config trains SAC with its own keys (algo_kwargs) and the same run folder,
     evaluation and env options; a PPO-only warm start is refused for it."""
-    cfg = {"SMAGrip-v0": {
+    path, entry = _write_config(tmp_path, "sac.yaml", **{
         "algo": "SAC", "n_envs": 2, "n_timesteps": 400, "batch_size": 32, "gamma": 0.99,
         "policy_kwargs": {"net_arch": [16], "activation_fn": "relu"},
         "algo_kwargs": {"buffer_size": 1000, "learning_starts": 100, "train_freq": 1, "gradient_steps": 1},
-        "env_kwargs": {"n_cycles": 1, "max_episode_s": 4.0, "action_repeat": 5, "release_interlock": True}}}
-    path = tmp_path / "sac.yaml"
-    path.write_text(yaml.safe_dump(cfg))
+        "env_kwargs": {"n_cycles": 1, "max_episode_s": 4.0, "action_repeat": 5, "release_interlock": True}})
     res = tp.train(tp.parse_args(["--config", str(path), "--runs-dir", str(tmp_path), "--eval-every", "200",
                                   "--eval-episodes", "2", "--no-progress"]))
     run = tmp_path / "sac-SMAGrip-s0"
@@ -156,21 +156,19 @@ def test_sac_from_the_same_script(tmp_path):
     model = SAC.load(run / "model.zip", device="cpu")
     assert model.batch_size == 32 and model.learning_starts == 100
     with pytest.raises(ValueError, match="warm_start"):
-        tp.PPOConfig(**{**cfg["SMAGrip-v0"], "warm_start": {"controller": "optimal"}})
+        tp.PPOConfig(**{**entry, "warm_start": {"controller": "optimal"}})
     with pytest.raises(ValueError, match="algo"):
-        tp.PPOConfig(**{**cfg["SMAGrip-v0"], "algo": "DQN"})
+        tp.PPOConfig(**{**entry, "algo": "DQN"})
 
 
 @pytest.mark.slow
 def test_behaviour_cloning_warm_start_fits_the_controller(tmp_path):
     """--bc-from: the cloned actor reproduces the demonstrating controller's actions (small
     MSE in action space), the clone is evaluated at timestep 0, and the critic warm-up runs."""
-    cfg = {"SMAGrip-v0": {
+    path, entry = _write_config(tmp_path, "ppo.yaml", **{
         "n_envs": 2, "n_timesteps": 512, "n_steps": 128, "batch_size": 128, "n_epochs": 1, "gamma": 0.999,
         "policy_kwargs": {"net_arch": [32, 32], "activation_fn": "tanh", "log_std_init": -2.0},
-        "env_kwargs": {"n_cycles": 1, "max_episode_s": 8.0}}}
-    path = tmp_path / "ppo.yaml"
-    path.write_text(yaml.safe_dump(cfg))
+        "env_kwargs": {"n_cycles": 1, "max_episode_s": 8.0}})
     rc = tp.main(["--config", str(path), "--runs-dir", str(tmp_path), "--run-name", "bc", "--bc-from", "thermostat-tuned",
                   "--bc-episodes", "2", "--bc-epochs", "150", "--value-warmup-steps", "256", "--eval-every", "100000",
                   "--eval-episodes", "2", "--no-progress"])

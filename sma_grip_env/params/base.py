@@ -23,7 +23,7 @@ import math
 import numbers
 import os
 from dataclasses import dataclass, field
-from typing import Any, Literal
+from typing import Any, Callable, Literal
 
 import numpy as np
 
@@ -226,24 +226,22 @@ def _finite(name: str, value: Any) -> None:
             raise ParameterError(f"{name}: must be finite, got {v!r}")
 
 
-def check_positive(obj: Any, *names: str) -> None:
-    """Raise :class:`ParameterError` naming the first field that is not finite and > 0."""
+def _check_each(obj: Any, names: tuple[str, ...], ok: Callable[[float], bool], what: str) -> None:
     for n in names:
         v = getattr(obj, n)
         _finite(f"{type(obj).__name__}.{n}", v)
-        vs = v if isinstance(v, tuple) else (v,)
-        if any(x <= 0 for x in vs):
-            raise ParameterError(f"{type(obj).__name__}.{n}: must be > 0, got {v!r}")
+        if not all(ok(x) for x in (v if isinstance(v, tuple) else (v,))):
+            raise ParameterError(f"{type(obj).__name__}.{n}: must be {what}, got {v!r}")
+
+
+def check_positive(obj: Any, *names: str) -> None:
+    """Raise :class:`ParameterError` naming the first field that is not finite and > 0."""
+    _check_each(obj, names, lambda x: x > 0, "> 0")
 
 
 def check_nonnegative(obj: Any, *names: str) -> None:
     """Raise :class:`ParameterError` naming the first field that is not finite and >= 0."""
-    for n in names:
-        v = getattr(obj, n)
-        _finite(f"{type(obj).__name__}.{n}", v)
-        vs = v if isinstance(v, tuple) else (v,)
-        if any(x < 0 for x in vs):
-            raise ParameterError(f"{type(obj).__name__}.{n}: must be >= 0, got {v!r}")
+    _check_each(obj, names, lambda x: x >= 0, ">= 0")
 
 
 def check_choice(obj: Any, name: str, choices: tuple[str, ...]) -> None:
