@@ -49,3 +49,36 @@ def test_speed_cli_rejects_bad_counts(capsys):
         assert main(["bench", "speed", *bad]) == 2
         err = capsys.readouterr().err
         assert err.count("\n") == 1 and flag in err and err.startswith("sma-grip: error:"), err
+
+
+def _run_script(name, *args):
+    import json
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    res = subprocess.run([sys.executable, str(root / "scripts" / name), *args], capture_output=True, text=True,
+                         timeout=600, cwd=root)
+    assert res.returncode == 0, res.stderr[-2000:]
+    return json.loads(res.stdout)
+
+
+@pytest.mark.slow
+def test_flop_count_replays_the_compiled_kernel():
+    """scripts/count_flops.py counts on a Python run of the kernel's code: that run must give
+    the compiled kernel's state bit for bit, or the count would be of other code; and the
+    count must see the physics (docs/benchmarks.md: ~9,700 flops per env-step, default)."""
+    out = _run_script("count_flops.py", "--samples", "3", "--envs", "2")
+    assert out["python_vs_compiled_max_rel_diff"] == 0.0
+    assert 5_000 < out["flops_per_env_step"]["mean"] < 20_000
+    fns = out["mean_flops_by_function"]
+    assert fns["integrators.fixed_step._lu_factor_inplace"] > 0 and fns["physics.coil.two_state_force_1"] > 0
+    assert out["mean_transcendental"]["math.cos"] > 0
+
+
+@pytest.mark.slow
+def test_lane_lu_gives_the_scalar_numbers():
+    """scripts/bench_lanes.py: the across-envs LU factor and solves equal the kernel's scalar
+    routines bit for bit on systems that pivot differently in every lane."""
+    assert _run_script("bench_lanes.py", "--envs", "64", "--rounds", "1")["bit_identical"] is True
