@@ -38,7 +38,9 @@ from numba import njit  # noqa: E402
 
 from sma_grip_env.integrators.fixed_step import _lu_factor_inplace, _lu_solve_inplace  # noqa: E402
 
-LANES = 8   # envs per block: two AVX2 registers of 4 doubles per row entry
+LANES = 64  # envs per block (--lanes): LLVM's loop vectorizer runs its packed body only for trip
+            # counts of at least vector width x interleave (4 doubles x up to 4), so blocks of 8 envs
+            # stay in its scalar remainder loop
 
 
 @njit(cache=False, nogil=True, error_model="numpy")
@@ -57,73 +59,73 @@ def _lanes_block(M, x1, x2, piv, big, inv, fac):
     n = M.shape[0]
     L = M.shape[2]
     for c in range(n):
-        for l in range(LANES):
+        for l in range(L):
             big[l] = abs(M[c, c, l])
             piv[c, l] = c
         for r in range(c + 1, n):
-            for l in range(LANES):
+            for l in range(L):
                 v = abs(M[r, c, l])
                 take = v > big[l]
                 big[l] = v if take else big[l]
                 piv[c, l] = r if take else piv[c, l]
         for r in range(c + 1, n):   # the row swap as selects: row r trades with row c where piv == r
             anyr = False
-            for l in range(LANES):
+            for l in range(L):
                 anyr = anyr or piv[c, l] == r
             if not anyr:
                 continue
             for k in range(c, n):
-                for l in range(LANES):
+                for l in range(L):
                     sel = piv[c, l] == r
                     a = M[c, k, l]
                     b = M[r, k, l]
                     M[c, k, l] = b if sel else a
                     M[r, k, l] = a if sel else b
-        for l in range(LANES):
+        for l in range(L):
             inv[l] = 1.0 / M[c, c, l]
         for r in range(c + 1, n):
-            for l in range(LANES):
+            for l in range(L):
                 fac[l] = M[r, c, l] * inv[l]
                 M[r, c, l] = fac[l]
             nz = False
-            for l in range(LANES):
+            for l in range(L):
                 nz = nz or fac[l] != 0.0
             if not nz:   # no lane has a multiplier: every lane skips, as the scalar code does
                 continue
             for k in range(c + 1, n):
-                for l in range(LANES):
+                for l in range(L):
                     new = M[r, k, l] - fac[l] * M[c, k, l]
                     M[r, k, l] = new if fac[l] != 0.0 else M[r, k, l]   # the scalar code skips fac == 0
     for x in (x1, x2):
         for c in range(n):
             for r in range(c + 1, n):
                 anyr = False
-                for l in range(LANES):
+                for l in range(L):
                     anyr = anyr or piv[c, l] == r
                 if not anyr:
                     continue
-                for l in range(LANES):
+                for l in range(L):
                     sel = piv[c, l] == r
                     a = x[c, l]
                     b = x[r, l]
                     x[c, l] = b if sel else a
                     x[r, l] = a if sel else b
             for r in range(c + 1, n):
-                for l in range(LANES):
+                for l in range(L):
                     x[r, l] -= M[r, c, l] * x[c, l]
         for c in range(n - 1, -1, -1):
-            for l in range(LANES):
+            for l in range(L):
                 fac[l] = x[c, l]
             for k in range(c + 1, n):
-                for l in range(LANES):
+                for l in range(L):
                     fac[l] -= M[c, k, l] * x[k, l]
-            for l in range(LANES):
+            for l in range(L):
                 x[c, l] = fac[l] / M[c, c, l]
 
 
 @njit(cache=False, nogil=True, error_model="numpy")
 def lanes_many(Ms, X1, X2):
-    """Every block of LANES envs: Ms (blocks, n, n, L), X1/X2 (blocks, n, L)."""
+    """Every block of L envs: Ms (blocks, n, n, L), X1/X2 (blocks, n, L)."""
     n = Ms.shape[1]
     L = Ms.shape[3]
     piv = np.empty((n, L), dtype=np.int64)
@@ -134,10 +136,10 @@ def lanes_many(Ms, X1, X2):
         _lanes_block(Ms[b], X1[b], X2[b], piv, big, inv, fac)
 
 
-def to_lanes(A):
-    """(E, ...) -> (E / LANES, ..., LANES), lane last."""
+def to_lanes(A, lanes):
+    """(E, ...) -> (E / lanes, ..., lanes), lane last."""
     E = A.shape[0]
-    return np.ascontiguousarray(np.moveaxis(A.reshape(E // LANES, LANES, *A.shape[1:]), 1, -1))
+    return np.ascontiguousarray(np.moveaxis(A.reshape(E // lanes, lanes, *A.shape[1:]), 1, -1))
 
 
 def from_lanes(A):
@@ -148,15 +150,22 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--envs", type=int, default=1024)
     ap.add_argument("--rounds", type=int, default=7)
+    ap.add_argument("--case", choices=("pivoting", "dominant"), default="pivoting",
+                    help="pivoting: the pivot rows differ lane by lane (the selects run); dominant: "
+                         "diagonally dominant W, no lane pivots (the swaps are skipped)")
+    ap.add_argument("--lanes", type=int, default=LANES, help=f"envs per block (default {LANES})")
     args = ap.parse_args(argv)
-    if args.envs < LANES or args.envs % LANES:
-        ap.error(f"--envs must be a positive multiple of {LANES}")
+    lanes = args.lanes
+    if lanes < 1 or args.envs < lanes or args.envs % lanes:
+        ap.error(f"--envs must be a positive multiple of --lanes ({lanes})")
     if args.rounds < 1:
         ap.error("--rounds must be >= 1")
     rng = np.random.default_rng(0)
     E, n = args.envs, 9
     # W-like matrices: identity minus a random stiff part, scaled per env so the pivot rows differ
     W = np.eye(n) - rng.standard_normal((E, n, n)) * rng.uniform(0.1, 10.0, (E, 1, 1))
+    if args.case == "dominant":
+        W += np.eye(n) * (np.abs(W).sum(axis=2, keepdims=True) + 1.0)
     W[::7, 3, :] = 0.0   # zero multipliers in some envs (the skipped branch)
     W[::7, 3, 3] = 1.0
     B1, B2 = rng.standard_normal((E, n)), rng.standard_normal((E, n))
@@ -168,7 +177,7 @@ def main(argv=None) -> int:
         return time.perf_counter() - t, w, b1, b2
 
     def run_lanes():
-        w, b1, b2 = to_lanes(W), to_lanes(B1), to_lanes(B2)
+        w, b1, b2 = to_lanes(W, lanes), to_lanes(B1, lanes), to_lanes(B2, lanes)
         t = time.perf_counter()
         lanes_many(w, b1, b2)
         return time.perf_counter() - t, from_lanes(w), from_lanes(b1), from_lanes(b2)
@@ -186,7 +195,7 @@ def main(argv=None) -> int:
     packed = {op: len(re.findall(rf"\b{op}\b[^\n]*ymm", asm)) for op in ("vmulpd", "vsubpd", "vdivpd", "vblendvpd",
                                                                          "vandpd", "vcmpltpd", "vcmpnlepd", "vmovupd")}
     scalar_ops = {op: len(re.findall(rf"\b{op}\b", asm)) for op in ("vmulsd", "vsubsd", "vdivsd")}
-    out = {"envs": E, "lanes": LANES, "rounds": args.rounds, "bit_identical": bool(same),
+    out = {"case": args.case, "envs": E, "lanes": lanes, "rounds": args.rounds, "bit_identical": bool(same),
            "scalar_us_per_env_best": 1e6 * min(ts) / E, "lanes_us_per_env_best": 1e6 * min(tl) / E,
            "speedup_median_of_rounds": float(np.median(ratios)), "speedup_min": float(ratios.min()),
            "speedup_max": float(ratios.max()),
