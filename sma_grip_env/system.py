@@ -35,7 +35,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from .integrators import Integrator, step_by_method
+from .integrators import Integrator, ros2_step_fused, step_by_method
 from .params.base import ParameterError
 from .params.presets import ModelParams
 from .physics import finger as fg
@@ -43,7 +43,7 @@ from .physics import kinetics as kn
 from .physics import tendon as td
 from .physics import thermal
 from .physics._jit import entry_point, njit
-from .physics.dynamics import finger_dfdt, finger_jac, finger_rhs
+from .physics.dynamics import finger_dfdt, finger_jac, finger_rhs, finger_stage_1
 from .physics.tendon import ForceK, tendon_1, tendon_force_1, tendon_force_of_excursion_1
 from .scenes import SCENES, Scene, get_scene
 
@@ -155,7 +155,12 @@ def _finger_step(method, t, y, h, args):
     """One finger step of the integrator ``method`` over the finger ODE (docs/model.md §5.1).
 
     Not inlined: its callers (:func:`step_env_1` at two sites, :func:`_hold_xi_kernel`) share
-    one compiled copy of the four integrators instead of typing them once per call site."""
+    one compiled copy of the four integrators instead of typing them once per call site.
+    ROS2 takes its first stage's right-hand side, Jacobian and f_t from one call
+    (:func:`physics.dynamics.finger_stage_1`: the tendon force, M(q), the stops and the Maxwell
+    branches once instead of three times; the same numbers)."""
+    if method == Integrator.ros2:
+        return ros2_step_fused(finger_stage_1, finger_rhs, t, y, h, args)
     return step_by_method(method, finger_rhs, finger_jac, finger_dfdt, t, y, h, args)
 
 

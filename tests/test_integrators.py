@@ -19,7 +19,8 @@ import numpy as np
 import pytest
 from scipy.linalg import expm
 
-from sma_grip_env.integrators import METHODS, step_by_method
+from sma_grip_env.integrators import METHODS, ros2_step, ros2_step_fused, step_by_method
+from sma_grip_env.physics.dynamics import finger_dfdt, finger_jac, finger_rhs, finger_stage_1
 
 LAM = -3.0
 
@@ -160,3 +161,46 @@ def test_stiff_stability_ros2_bounded_rk4_blows_up():
     A2 = np.array([[0.0, 1.0], [-1e8, -2e3]])
     y = integrate(METHODS["ros2"], f_lin, jac_lin, dfdt_lin, np.array([1.0, 0.0]), 1.0, 100, (A2,))
     assert np.all(np.abs(y) <= np.array([1.0, 1e4]))
+
+
+# ---- ROS2 with the first stage from one call (the finger's fused evaluation) ---------------
+@numba.njit
+def _ros2_three_calls(t, y, h, args):
+    return ros2_step(finger_rhs, finger_jac, finger_dfdt, t, y, h, args)
+
+
+@numba.njit
+def _ros2_one_stage_call(t, y, h, args):
+    return ros2_step_fused(finger_stage_1, finger_rhs, t, y, h, args)
+
+
+@pytest.mark.parametrize("preset", ["default", "thesis", "uncalibrated"])
+def test_fused_first_stage_is_the_three_evaluations(preset):
+    """``physics.dynamics.finger_stage_1`` (the tendon force, M(q), the stops and the Maxwell
+    branches computed once) returns what ``finger_rhs``, ``finger_jac`` and ``finger_dfdt``
+    return, bit for bit, and ``ros2_step_fused`` over it the step of ``ros2_step`` — the env's
+    ROS2 path against the generic one: default (contact stops, Eyring relaxation, compliant
+    tendon), thesis and uncalibrated fingers, joints inside and beyond their stops, xi ramping."""
+    from sma_grip_env import system as S
+    from sma_grip_env.params import PRESETS
+    from sma_grip_env.physics.finger import scalar_model
+
+    model = S.build_model(PRESETS[preset].params)
+    fm, fo = scalar_model(model.finger), model.force
+    rng = np.random.default_rng(3)
+    thc = np.asarray(model.finger.contact_angle_rad)
+    n_contact = 0
+    for k in range(12):
+        theta = rng.uniform(0.0, 1.2, 3) if k % 2 else thc + rng.uniform(-0.02, 0.08, 3)
+        n_contact += int(np.any(theta > thc))
+        q = np.cumsum(theta)
+        for relax in (True, False):
+            y = np.concatenate([q, rng.uniform(-5, 5, 3)] + ([theta - rng.uniform(0, 0.05, 3)] if relax else []))
+            args = (0.2 + 0.05 * k, 0.3 + 0.05 * k, 0.01, 0.005, fm, fo, True, relax)
+            t = 0.0125
+            f, J, ft = finger_stage_1(t, y, *args)
+            np.testing.assert_array_equal(f, finger_rhs(t, y, *args))
+            np.testing.assert_array_equal(J, finger_jac(t, y, *args))
+            np.testing.assert_array_equal(ft, finger_dfdt(t, y, *args))
+            np.testing.assert_array_equal(_ros2_one_stage_call(t, y, 0.005, args), _ros2_three_calls(t, y, 0.005, args))
+    assert n_contact >= 6   # the stops were in play

@@ -112,25 +112,15 @@ def rk4_step(f, jac, dfdt, t, y, h, args):
 
 
 @njit_inline
-def ros2_step(f, jac, dfdt, t, y, h, args):
-    """One ROS2 step, W = I - g h J, f_t = df/dt:
-
-    W k1 = f(t, y) + g h f_t;  W k2 = f(t + h, y + h k1) - 2 k1 - g h f_t;
-    y+ = y + 3/2 h k1 + 1/2 h k2.
-
-    W is factored once for both stages. The arrays that ``f``, ``jac`` and ``dfdt`` return
-    are fresh, so they are overwritten in place (the step allocates only its stage point
-    and the pivots; the operations and their order are those of the formulas above).
-    """
+def _ros2_from(W, ft, k1, f, t, y, h, args):
+    """ROS2 from its first stage's evaluations at (t, y): W = J (overwritten by I - g h J),
+    ft = f_t and k1 = f (both overwritten); see :func:`ros2_step`."""
     n = y.shape[0]
     gh = ROS2_GAMMA * h
-    W = jac(t, y, *args)
     for i in range(n):
         for j in range(n):
             W[i, j] *= -gh
         W[i, i] += 1.0
-    ft = dfdt(t, y, *args)
-    k1 = f(t, y, *args)
     for i in range(n):
         ft[i] *= gh
         k1[i] += ft[i]
@@ -146,6 +136,29 @@ def ros2_step(f, jac, dfdt, t, y, h, args):
     for i in range(n):
         ys[i] = y[i] + 1.5 * h * k1[i] + 0.5 * h * k2[i]
     return ys
+
+
+@njit_inline
+def ros2_step(f, jac, dfdt, t, y, h, args):
+    """One ROS2 step, W = I - g h J, f_t = df/dt:
+
+    W k1 = f(t, y) + g h f_t;  W k2 = f(t + h, y + h k1) - 2 k1 - g h f_t;
+    y+ = y + 3/2 h k1 + 1/2 h k2.
+
+    W is factored once for both stages. The arrays that ``f``, ``jac`` and ``dfdt`` return
+    are fresh, so they are overwritten in place (the step allocates only its stage point
+    and the pivots; the operations and their order are those of the formulas above).
+    """
+    return _ros2_from(jac(t, y, *args), dfdt(t, y, *args), f(t, y, *args), f, t, y, h, args)
+
+
+@njit_inline
+def ros2_step_fused(stage, f, t, y, h, args):
+    """:func:`ros2_step` with the first stage's three evaluations from one call,
+    ``stage(t, y, *args) -> (f, J, f_t)`` (a model that shares their terms computes them
+    once); the same numbers when ``stage`` returns what ``f``, ``jac`` and ``dfdt`` would."""
+    k1, W, ft = stage(t, y, *args)
+    return _ros2_from(W, ft, k1, f, t, y, h, args)
 
 
 @njit_inline

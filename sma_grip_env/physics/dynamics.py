@@ -35,37 +35,49 @@ def _solve3(M, b0, b1, b2):
 
 
 @njit_inline
-def _contact_1(theta, theta_dot, i, fm):
-    """Contact torque of joint i with its stiffness-proportional damping (Rayleigh beta on
-    the stop's tangent stiffness: dissipative only; docs/model.md §2.10)."""
-    tc, kc = fg.contact_torque_1(theta, fm.contact_angle_rad[i], fm.contact_stiffness_Nm_per_rad,
-                                 fm.contact_smoothing_rad)
-    return tc + fm.beta_rayleigh_s * kc * theta_dot
-
-
-@njit
-def finger_rhs(t, y, xi_a, xi_b, t_a, h, fm, fo, coriolis, relax):
-    """dy/dt of y = (q, q', [theta_v]) (eq. 4.36 + SLS flexures), xi linear over [t_a, t_a + h].
-
-    M(q) q'' = A^T tau - K_abs q - B q' - g(q) - c(q, q'), tau = r F - K_relax (theta - theta_v)
-    - tau_c(theta, theta') (the contact stops, :func:`_contact_1`);
-    theta_v' = (theta - theta_v) / relax_time_s, or the Eyring flow law of
-    :func:`physics.finger.maxwell_rate_1` when the preset sets a flow angle.
-    """
+def _point_1(t, y, xi_a, xi_b, t_a, h, fm, fo, relax):
+    """What the right-hand side, its Jacobian and its time derivative share at (t, y): xi
+    (linear over [t_a, t_a + h]), the joint angles, the tendon force with its two slopes
+    (:func:`physics.tendon.tendon_1`), M(q) (row-order 9-tuple), each joint's contact torque
+    and slope (zeros without stops) and each Maxwell branch's rate and slope (zeros without
+    relaxation; the linear dashpot's are not needed here). Computed once per point by
+    :func:`finger_stage_1`, once per call by the three functions alone: the same numbers."""
     xi = xi_a + (t - t_a) / h * (xi_b - xi_a)
+    th0, th1, th2 = y[0], y[1] - y[0], y[2] - y[1]
+    Fr = td.tendon_1(fg.excursion_1(th0, th1, th2, fm.r_m), xi, fo)
+    M = fg.mass_matrix_entries(y[0], y[1], y[2], fm)
+    c0 = c1 = c2 = (0.0, 0.0)
+    if fm.contact_stiffness_Nm_per_rad > 0.0:
+        thc, k_c, w_c = fm.contact_angle_rad, fm.contact_stiffness_Nm_per_rad, fm.contact_smoothing_rad
+        c0 = fg.contact_torque_1(th0, thc[0], k_c, w_c)
+        c1 = fg.contact_torque_1(th1, thc[1], k_c, w_c)
+        c2 = fg.contact_torque_1(th2, thc[2], k_c, w_c)
+    w0 = w1 = w2 = (0.0, 0.0)
+    if relax and fm.relax_flow_angle_rad > 0.0:
+        w0 = fg.maxwell_rate_1(th0 - y[6], fm.relax_time_s, fm.relax_flow_angle_rad)
+        w1 = fg.maxwell_rate_1(th1 - y[7], fm.relax_time_s, fm.relax_flow_angle_rad)
+        w2 = fg.maxwell_rate_1(th2 - y[8], fm.relax_time_s, fm.relax_flow_angle_rad)
+    return xi, th0, th1, th2, Fr, M, (c0, c1, c2), (w0, w1, w2)
+
+
+@njit_inline
+def _rhs_at(y, pt, fm, coriolis, relax):
+    """dy/dt (see :func:`finger_rhs`) from the shared terms ``pt`` of :func:`_point_1`."""
+    _, th0, th1, th2, Fr, M, c, w = pt
+    F = Fr[0]
     q0, q1, q2 = y[0], y[1], y[2]
     v0, v1, v2 = y[3], y[4], y[5]
-    th0, th1, th2 = q0, q1 - q0, q2 - q1
-    F = td.tendon_1(fg.excursion_1(th0, th1, th2, fm.r_m), xi, fo)[0]
     t0, t1, t2 = fm.r_m[0] * F, fm.r_m[1] * F, fm.r_m[2] * F
     if relax:
         t0 -= fm.K_relax_Nm_per_rad[0] * (th0 - y[6])
         t1 -= fm.K_relax_Nm_per_rad[1] * (th1 - y[7])
         t2 -= fm.K_relax_Nm_per_rad[2] * (th2 - y[8])
     if fm.contact_stiffness_Nm_per_rad > 0.0:
-        t0 -= _contact_1(th0, v0, 0, fm)
-        t1 -= _contact_1(th1, v1 - v0, 1, fm)
-        t2 -= _contact_1(th2, v2 - v1, 2, fm)
+        # each stop's torque with its stiffness-proportional damping (Rayleigh beta on the
+        # stop's tangent stiffness: dissipative only; docs/model.md §2.10)
+        t0 -= c[0][0] + fm.beta_rayleigh_s * c[0][1] * v0
+        t1 -= c[1][0] + fm.beta_rayleigh_s * c[1][1] * (v1 - v0)
+        t2 -= c[2][0] + fm.beta_rayleigh_s * c[2][1] * (v2 - v1)
     Ka, Bd = fm.K_abs_Nm_per_rad, fm.B_Nms_per_rad
     g0, g1, g2 = fg.gravity_entries(q0, q1, q2, fm)
     r0 = t0 - t1 - (Ka[0][0] * q0 + Ka[0][1] * q1 + Ka[0][2] * q2) - (Bd[0][0] * v0 + Bd[0][1] * v1 + Bd[0][2] * v2) \
@@ -79,20 +91,32 @@ def finger_rhs(t, y, xi_a, xi_b, t_a, h, fm, fo, coriolis, relax):
         r0 -= c0
         r1 -= c1
         r2 -= c2
-    a0, a1, a2 = _solve3(fg.mass_matrix_entries(q0, q1, q2, fm), r0, r1, r2)
+    a0, a1, a2 = _solve3(M, r0, r1, r2)
     out = np.empty(y.shape[0])
     out[0], out[1], out[2] = v0, v1, v2
     out[3], out[4], out[5] = a0, a1, a2
     if relax:
         if fm.relax_flow_angle_rad > 0.0:
-            out[6] = fg.maxwell_rate_1(th0 - y[6], fm.relax_time_s, fm.relax_flow_angle_rad)[0]
-            out[7] = fg.maxwell_rate_1(th1 - y[7], fm.relax_time_s, fm.relax_flow_angle_rad)[0]
-            out[8] = fg.maxwell_rate_1(th2 - y[8], fm.relax_time_s, fm.relax_flow_angle_rad)[0]
+            out[6] = w[0][0]
+            out[7] = w[1][0]
+            out[8] = w[2][0]
         else:
             out[6] = (th0 - y[6]) / fm.relax_time_s
             out[7] = (th1 - y[7]) / fm.relax_time_s
             out[8] = (th2 - y[8]) / fm.relax_time_s
     return out
+
+
+@njit
+def finger_rhs(t, y, xi_a, xi_b, t_a, h, fm, fo, coriolis, relax):
+    """dy/dt of y = (q, q', [theta_v]) (eq. 4.36 + SLS flexures), xi linear over [t_a, t_a + h].
+
+    M(q) q'' = A^T tau - K_abs q - B q' - g(q) - c(q, q'), tau = r F - K_relax (theta - theta_v)
+    - tau_c(theta, theta') (the contact stops with their Rayleigh damping);
+    theta_v' = (theta - theta_v) / relax_time_s, or the Eyring flow law of
+    :func:`physics.finger.maxwell_rate_1` when the preset sets a flow angle.
+    """
+    return _rhs_at(y, _point_1(t, y, xi_a, xi_b, t_a, h, fm, fo, relax), fm, coriolis, relax)
 
 
 @njit_inline
@@ -103,31 +127,17 @@ def _add_tridiag(M9, k, s):
             M9[6], M9[7] - s * k[2], M9[8] + s * k[2])
 
 
-@njit
-def finger_jac(t, y, xi_a, xi_b, t_a, h, fm, fo, coriolis, relax):
-    """Approximate Jacobian of :func:`finger_rhs`: the stiff linear part (flexure, tendon and
-    damping terms at the current M(q)); gravity and Coriolis derivatives are omitted.
-    ROS2 is a W-method, so its order does not depend on this approximation.
-
-    With A = d theta/d q and s = A^T r: d q''/d q = -M^-1 (K_abs + A^T diag(K_relax) A
-    + dF/d delta s s^T), d q''/d q' = -M^-1 B.
-    """
-    xi = xi_a + (t - t_a) / h * (xi_b - xi_a)
+@njit_inline
+def _jac_at(y, pt, fm, relax):
+    """The Jacobian of :func:`finger_jac` from the shared terms ``pt`` of :func:`_point_1`."""
+    _, _, _, _, Fr, M, c, w = pt
     n = y.shape[0]
-    q = y[0:3]
-    dF = -td.tendon_1(fg.excursion_1(q[0], q[1] - q[0], q[2] - q[1], fm.r_m), xi, fo)[1]
+    dF = -Fr[1]
     sv = (fm.r_m[0] - fm.r_m[1], fm.r_m[1] - fm.r_m[2], fm.r_m[2])
     Kr = fm.K_relax_Nm_per_rad
-    if fm.contact_stiffness_Nm_per_rad > 0.0:
-        # the stops' tangent stiffness adds to the Maxwell branch's place in Kq (same A^T diag A
-        # shape); their damping beta k_c' to B below
-        thc, k_c, w_c = fm.contact_angle_rad, fm.contact_stiffness_Nm_per_rad, fm.contact_smoothing_rad
-        kc0 = fg.contact_torque_1(q[0], thc[0], k_c, w_c)[1]
-        kc1 = fg.contact_torque_1(q[1] - q[0], thc[1], k_c, w_c)[1]
-        kc2 = fg.contact_torque_1(q[2] - q[1], thc[2], k_c, w_c)[1]
-    else:
-        kc0 = kc1 = kc2 = 0.0
-    Kc = (kc0, kc1, kc2)
+    # the stops' tangent stiffness adds to the Maxwell branch's place in Kq (same A^T diag A
+    # shape); their damping beta k_c' to B below (zeros without stops)
+    Kc = (c[0][1], c[1][1], c[2][1])
     Ka = fm.K_abs_Nm_per_rad
     # Kq = K_abs + dF s s^T + A^T diag(Kr) A, the last tridiagonal:
     # (Kr0 + Kr1, -Kr1, 0; -Kr1, Kr1 + Kr2, -Kr2; 0, -Kr2, Kr2)
@@ -142,7 +152,7 @@ def finger_jac(t, y, xi_a, xi_b, t_a, h, fm, fo, coriolis, relax):
     if fm.contact_stiffness_Nm_per_rad > 0.0:
         Kq = _add_tridiag(Kq, Kc, 1.0)
         Bd = _add_tridiag(Bd, Kc, fm.beta_rayleigh_s)
-    Minv = fg.inv3_entries(fg.mass_matrix_entries(q[0], q[1], q[2], fm))
+    Minv = fg.inv3_entries(M)
     J = np.zeros((n, n))
     for i in range(3):
         J[i, 3 + i] = 1.0
@@ -162,10 +172,7 @@ def finger_jac(t, y, xi_a, xi_b, t_a, h, fm, fo, coriolis, relax):
             J[3 + i, 8] = -Minv[3 * i + 1] * Kr[2] + Minv[3 * i + 2] * Kr[2]
         # theta_v' = g(A q - theta_v), g' = 1 / tau (linear dashpot) or cosh(...) / tau (Eyring)
         if fm.relax_flow_angle_rad > 0.0:
-            th0, th1, th2 = q[0], q[1] - q[0], q[2] - q[1]
-            g0 = fg.maxwell_rate_1(th0 - y[6], fm.relax_time_s, fm.relax_flow_angle_rad)[1]
-            g1 = fg.maxwell_rate_1(th1 - y[7], fm.relax_time_s, fm.relax_flow_angle_rad)[1]
-            g2 = fg.maxwell_rate_1(th2 - y[8], fm.relax_time_s, fm.relax_flow_angle_rad)[1]
+            g0, g1, g2 = w[0][1], w[1][1], w[2][1]
         else:
             g0 = g1 = g2 = 1.0 / fm.relax_time_s
         J[6, 0] = g0
@@ -180,13 +187,38 @@ def finger_jac(t, y, xi_a, xi_b, t_a, h, fm, fo, coriolis, relax):
 
 
 @njit
+def finger_jac(t, y, xi_a, xi_b, t_a, h, fm, fo, coriolis, relax):
+    """Approximate Jacobian of :func:`finger_rhs`: the stiff linear part (flexure, tendon and
+    damping terms at the current M(q)); gravity and Coriolis derivatives are omitted.
+    ROS2 is a W-method, so its order does not depend on this approximation.
+
+    With A = d theta/d q and s = A^T r: d q''/d q = -M^-1 (K_abs + A^T diag(K_relax) A
+    + dF/d delta s s^T), d q''/d q' = -M^-1 B.
+    """
+    return _jac_at(y, _point_1(t, y, xi_a, xi_b, t_a, h, fm, fo, relax), fm, relax)
+
+
+@njit_inline
+def _dfdt_at(y, pt, xi_a, xi_b, h, fm):
+    """The time derivative of :func:`finger_dfdt` from the shared terms ``pt`` of :func:`_point_1`."""
+    Fr, M = pt[4], pt[5]
+    dF = Fr[2] * (xi_b - xi_a) / h
+    out = np.zeros(y.shape[0])
+    out[3], out[4], out[5] = _solve3(M, (fm.r_m[0] - fm.r_m[1]) * dF, (fm.r_m[1] - fm.r_m[2]) * dF, fm.r_m[2] * dF)
+    return out
+
+
+@njit
 def finger_dfdt(t, y, xi_a, xi_b, t_a, h, fm, fo, coriolis, relax):
     """Explicit time derivative of :func:`finger_rhs`: (dq''/dxi) (xi_b - xi_a) / h."""
-    xi = xi_a + (t - t_a) / h * (xi_b - xi_a)
-    q = y[0:3]
-    dF_dxi = td.tendon_1(fg.excursion_1(q[0], q[1] - q[0], q[2] - q[1], fm.r_m), xi, fo)[2]
-    dF = dF_dxi * (xi_b - xi_a) / h
-    out = np.zeros(y.shape[0])
-    out[3], out[4], out[5] = _solve3(fg.mass_matrix_entries(q[0], q[1], q[2], fm), (fm.r_m[0] - fm.r_m[1]) * dF,
-                                     (fm.r_m[1] - fm.r_m[2]) * dF, fm.r_m[2] * dF)
-    return out
+    return _dfdt_at(y, _point_1(t, y, xi_a, xi_b, t_a, h, fm, fo, relax), xi_a, xi_b, h, fm)
+
+
+@njit
+def finger_stage_1(t, y, xi_a, xi_b, t_a, h, fm, fo, coriolis, relax):
+    """(:func:`finger_rhs`, :func:`finger_jac`, :func:`finger_dfdt`) at one point, their shared
+    terms (tendon force and slopes, M(q), contact stops, Maxwell branches) computed once: what
+    ROS2's first stage needs (:func:`sma_grip_env.integrators.fixed_step.ros2_step_fused`).
+    The same numbers as the three calls."""
+    pt = _point_1(t, y, xi_a, xi_b, t_a, h, fm, fo, relax)
+    return _rhs_at(y, pt, fm, coriolis, relax), _jac_at(y, pt, fm, relax), _dfdt_at(y, pt, xi_a, xi_b, h, fm)
