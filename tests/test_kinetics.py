@@ -155,3 +155,20 @@ def test_custom_temperatures_are_respected():
     assert float(kinetics.update_xi(0.0, 355.0, kin)) == pytest.approx(0.5)
     assert float(kinetics.update_xi(1.0, 350.0, kin)) == pytest.approx(0.5)
     assert float(kinetics.update_xi(0.3, 352.0, kin)) == 0.3
+
+
+def test_compiled_curve_is_eq_4_45_bit_for_bit_inside_and_outside_the_band():
+    """``cosine_curve_1`` returns 0 and 1 outside its band without evaluating the cosine:
+    those must be the values eq. 4.45's formula gives there (0.5 (1 - cos 0) = 0, 0.5 (1 -
+    cos pi) = 1, exactly), and inside the band the formula's value, to the last bit."""
+    rng = np.random.default_rng(11)
+    n = 0
+    for start, width in zip(rng.uniform(250.0, 400.0, 50), rng.uniform(0.5, 60.0, 50)):
+        finish = start + width
+        for T in np.concatenate([rng.uniform(start - 80.0, finish + 80.0, 40), [start, finish, start - 1e-9]]):
+            s = min(max((T - start) / (finish - start), 0.0), 1.0)
+            want = 0.5 * (1.0 - math.cos(math.pi * s))
+            got = kinetics.cosine_curve_1(float(T), float(start), float(finish))
+            assert got == want and math.copysign(1.0, got) == math.copysign(1.0, want), (T, start, finish)
+            n += s in (0.0, 1.0)
+    assert n > 500   # the clipped branch was exercised

@@ -31,6 +31,12 @@ from ._jit import njit
 def cosine_curve_1(T, T_start, T_finish):
     """Cosine transformation curve of eq. 4.45: 0 below T_start, 1 above T_finish."""
     s = min(max((T - T_start) / (T_finish - T_start), 0.0), 1.0)
+    # outside the band the cosine is not needed: 0.5 (1 - cos 0) = 0 and 0.5 (1 - cos pi) = 1
+    # exactly (cos of the double nearest pi rounds to -1), so these are the formula's values
+    if s == 0.0:
+        return 0.0
+    if s == 1.0:
+        return 1.0
     return 0.5 * (1.0 - math.cos(math.pi * s))
 
 

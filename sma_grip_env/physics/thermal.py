@@ -202,7 +202,7 @@ def _solve_enthalpy_1(E, xi_prev, C, mL, As, Af, Ms, Mf):
     b = E / C
     tol = 1e-13 * abs(E)
     for _ in range(100):
-        x = kn.update_xi_1(xi_prev, T, As, Af, Ms, Mf)
+        # x = xi(T) at this T: from before the loop, or from the end of the last pass
         f = C * T + mL * x - E
         if abs(f) <= tol:
             break
@@ -216,7 +216,8 @@ def _solve_enthalpy_1(E, xi_prev, C, mL, As, Af, Ms, Mf):
         if not (a < Tn < b):
             Tn = 0.5 * (a + b)
         T = Tn
-    return T, kn.update_xi_1(xi_prev, T, As, Af, Ms, Mf)
+        x = kn.update_xi_1(xi_prev, T, As, Af, Ms, Mf)
+    return T, x
 
 
 @njit_inline
