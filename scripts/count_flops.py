@@ -28,7 +28,13 @@ thread) over the same closed-loop episode in ``--envs`` envs at once (64; only t
 calls are timed: mean µs per env-step over the episode, and the median call), and the
 machine's practical peak is measured as numpy's float64 matrix product (OpenBLAS dgemm,
 n = 1536, one thread: 2 n^3 flops per product, best of 5). The fraction of peak is the
-counted flops per env-step / the kernel's best time / the dgemm rate.
+counted flops per env-step / the kernel's mean time / the dgemm rate.
+
+The transcendental calls are timed too: each kind (cos, sin, cosh, sinh, ``**`` with a
+fractional exponent) in a compiled loop over 10^6 arguments of the kernel's range
+(independent calls: the throughput, a lower bound of their cost in the kernel), and
+``transcendental_floor_us`` = sum of count x ns per call: the part of an env-step that
+vectorizing the arithmetic cannot shorten while these stay scalar libm calls.
 
 Writes a JSON summary to stdout (and ``--json PATH``, atomically).
 """
@@ -200,6 +206,41 @@ def _python_kernel():
                 setattr(m, k, onp)
 
 
+def _time_transcendentals() -> dict[str, float]:
+    """ns per call of the kernel's transcendental functions (compiled loops, best of 5)."""
+    from numba import njit
+
+    def loop(fn):
+        @njit(cache=False)
+        def run(x):
+            s = 0.0
+            for v in x:
+                s += fn(v)
+            return s
+        return run
+
+    @njit(cache=False)
+    def power(v):
+        return v ** 1.75
+
+    rng = np.random.default_rng(1)
+    angles, small, film = rng.uniform(-1.5, 1.5, 10**6), rng.uniform(-0.5, 0.5, 10**6), rng.uniform(0.9, 1.6, 10**6)
+    cases = {"math.cos": (njit(lambda v: math.cos(v)), angles), "math.sin": (njit(lambda v: math.sin(v)), angles),
+             "math.cosh": (njit(lambda v: math.cosh(v)), small), "math.sinh": (njit(lambda v: math.sinh(v)), small),
+             "pow (**)": (power, film)}
+    out = {}
+    for name, (fn, x) in cases.items():
+        run = loop(fn)
+        run(x)
+        best = math.inf
+        for _ in range(5):
+            t0 = time.perf_counter()
+            run(x)
+            best = min(best, time.perf_counter() - t0)
+        out[name] = best / x.size * 1e9
+    return out
+
+
 def _time_kernel(args, K, SMAGripVectorEnv, make_controller) -> dict:
     """µs per env-step of the compiled ``kernel.env_step`` (serial) over the same closed-loop
     episode as the count, in ``--envs`` envs at once, and the dgemm peak."""
@@ -312,6 +353,9 @@ def main(argv=None) -> int:
         "mean_transcendental": {k: float(np.mean([s["transcendental"].get(k, 0) for s in per_step])) for k in keys},
     }
     summary.update(timing)
+    ns = _time_transcendentals()
+    summary["transcendental_ns_per_call"] = ns
+    summary["transcendental_floor_us"] = sum(summary["mean_transcendental"].get(k, 0.0) * v for k, v in ns.items()) / 1e3
     summary["gflops_in_kernel"] = summary["flops_per_env_step"]["mean"] / timing["kernel_us_per_env_step_mean"] / 1e3
     summary["fraction_of_dgemm_peak"] = summary["gflops_in_kernel"] / timing["dgemm_gflops_1_thread"]
     text = json.dumps(summary, indent=2)
