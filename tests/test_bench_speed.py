@@ -82,3 +82,13 @@ def test_lane_lu_gives_the_scalar_numbers():
     """scripts/bench_lanes.py: the across-envs LU factor and solves equal the kernel's scalar
     routines bit for bit on systems that pivot differently in every lane."""
     assert _run_script("bench_lanes.py", "--envs", "64", "--rounds", "1")["bit_identical"] is True
+
+
+@pytest.mark.slow
+def test_vector_cosine_probe_is_within_two_ulp_of_libm():
+    """scripts/bench_vector_cos.py (docs/benchmarks.md, the transcendental floor): the
+    branch-free Cephes cosine stays within 2 ulp of glibc's cos on the finger's angles and
+    beyond, and is bit-identical on most arguments (the numbers docs/benchmarks.md reports)."""
+    out = _run_script("bench_vector_cos.py", "--n", "200000", "--rounds", "1")
+    for rng in ("finger angles [-3.2, 3.2]", "[-100, 100]"):
+        assert out[rng]["max_ulp"] <= 2.0 and out[rng]["share_bit_identical"] > 0.5, out[rng]
