@@ -372,7 +372,7 @@ def chapter4_integrated(preset: str | Preset = "thesis", current_A: float = 2.0,
 
 
 # ------------------------------------------------------------------ the finger's own F-D loop
-from .integrators import Integrator, step_by_method  # noqa: E402
+from .integrators import Integrator  # noqa: E402
 from .physics._jit import njit  # noqa: E402
 
 _STAGE_SPAN_M = 0.1  # stage travel represented by "xi" = 1 in the linear force law
@@ -389,8 +389,7 @@ def _stage_kernel(y, u, h, n_sub, fm, fo, coriolis, relax, out_y):
         for j in range(n_sub):
             x0 = xa + (xb - xa) * j / n_sub
             x1 = xa + (xb - xa) * (j + 1) / n_sub
-            y = step_by_method(Integrator.ros2, S.finger_rhs, S.finger_jac, S.finger_dfdt, j * hs, y, hs,
-                               (x0, x1, j * hs, hs, fm, fo, coriolis, relax))
+            y = S.finger_step(Integrator.ros2, j * hs, y, hs, (x0, x1, j * hs, hs, fm, fo, coriolis, relax))
         out_y[k + 1] = y
     return out_y
 

@@ -50,7 +50,7 @@ from .scenes import SCENES, Scene, get_scene
 __all__ = [
     "SCENES", "Scene", "get_scene", "State", "ForceK", "Model", "build_model", "with_parameter_sets",
     "tendon_1", "tendon_force_1", "tendon_force_of_excursion_1", "tendon", "tendon_force",
-    "finger_rhs", "finger_jac", "finger_dfdt", "step_env_1", "n_substeps", "step", "step_with_energy",
+    "finger_rhs", "finger_jac", "finger_dfdt", "finger_step", "step_env_1", "n_substeps", "step", "step_with_energy",
     "step_with_energy_terms", "equilibrium_theta", "theta_after_holding", "initial_state", "observe",
     "check_finite",
 ]
@@ -151,11 +151,12 @@ with the finger moving fast; nominal runs change xi by < 0.035 per 5 ms and neve
 
 
 @njit
-def _finger_step(method, t, y, h, args):
+def finger_step(method, t, y, h, args):
     """One finger step of the integrator ``method`` over the finger ODE (docs/model.md §5.1).
 
-    Not inlined: its callers (:func:`step_env_1` at two sites, :func:`_hold_xi_kernel`) share
-    one compiled copy of the four integrators instead of typing them once per call site.
+    Not inlined: its callers (:func:`step_env_1` at two sites, :func:`_hold_xi_kernel`, the
+    calibration's stage drive and the stability bench's xi-driven finger) share one compiled
+    copy of the four integrators instead of typing them once per call site.
     ROS2 takes its first stage's right-hand side, Jacobian and f_t from one call
     (:func:`physics.dynamics.finger_stage_1`: the tendon force, M(q), the stops and the Maxwell
     branches once instead of three times; the same numbers)."""
@@ -185,12 +186,12 @@ def step_env_1(Te, xe, y, i, dt, n_sub, p, th, kin, fm, fo, dynamic, method, cor
         if dynamic:
             m = 1 if abs(x1 - xe) <= XI_SPLIT else int(math.ceil(abs(x1 - xe) / XI_SPLIT))
             if m == 1:
-                y = _finger_step(method, k * h, y, h, (xe, x1, k * h, h, fm, fo, coriolis, relax))
+                y = finger_step(method, k * h, y, h, (xe, x1, k * h, h, fm, fo, coriolis, relax))
             else:  # the wire transformed fast: m finger steps, xi linear across them (docs/model.md §5.1)
                 hs = h / m
                 for j in range(m):
                     ta = k * h + j * hs
-                    y = _finger_step(method, ta, y, hs, (xe + (x1 - xe) * j / m, xe + (x1 - xe) * (j + 1) / m, ta,
+                    y = finger_step(method, ta, y, hs, (xe + (x1 - xe) * j / m, xe + (x1 - xe) * (j + 1) / m, ta,
                                                          hs, fm, fo, coriolis, relax))
         Te = T1
         xe = x1
@@ -324,7 +325,7 @@ def equilibrium_theta(xi, model: Model, theta0=None):
 def _hold_xi_kernel(y, xi, n, h, method, fm, fo, coriolis, relax):
     fs = fg.scalar_model(fm)
     for k in range(n):
-        y = _finger_step(method, k * h, y, h, (xi, xi, k * h, h, fs, fo, coriolis, relax))
+        y = finger_step(method, k * h, y, h, (xi, xi, k * h, h, fs, fo, coriolis, relax))
     return y
 
 

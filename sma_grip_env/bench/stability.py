@@ -44,7 +44,7 @@ from .. import system as S
 from ..params import Preset, load_preset, override
 from ..params.limits import CURRENT_LIMIT_A, TASK, THERMAL
 from ..physics import thermal
-from ..integrators import Integrator, step_by_method
+from ..integrators import Integrator
 from ..physics._jit import njit
 from ..cli import _Parser
 from ..outputs import Outputs
@@ -135,8 +135,7 @@ def _xi_driven(y0, xi_sched, h, fm, fo, coriolis, relax):
     y = y0.copy()
     for k in range(xi_sched.shape[0]):
         x = xi_sched[k]
-        y = step_by_method(Integrator.ros2, S.finger_rhs, S.finger_jac, S.finger_dfdt, k * h, y, h,
-                           (x, x, k * h, h, fm, fo, coriolis, relax))
+        y = S.finger_step(Integrator.ros2, k * h, y, h, (x, x, k * h, h, fm, fo, coriolis, relax))
         th = np.array([y[0], y[1] - y[0], y[2] - y[1]])
         for j in range(3):
             lo[j] = min(lo[j], th[j])

@@ -265,7 +265,7 @@ def _rollout_kernel(P, Pe, X, XI, sched, bound, max_steps, prune, record, rec, n
             if record:
                 rec[e, n_rec[e]] = cur
                 n_rec[e] += 1
-            finite, _, ex, _ = K.transition_1(x, bi, cur, th, kin, fm, fo, tkk, stp, oe)
+            finite, ex, _ = K.transition_1(x, bi, cur, th, kin, fm, fo, tkk, stp, oe)
             T1 = x[K.X_T]
             new_phase = bi[tk.I_PHASE]
             if phase == tk.CLOSING and new_phase == tk.HOLDING:

@@ -116,9 +116,8 @@ def transition_1(x, bi, cur, thr, kinr, fm, fo, tkk, stp, o):
     parameter set ``thr``, ``kinr``), the state written back into the env's float row ``x``
     (:data:`STATE_SIZES` layout; without relaxation ``theta_v`` follows the joints), then the
     bookkeeping (:func:`sma_grip_env.envs.task.advance_1` on the book in ``x`` and the int row
-    ``bi``) writing the step's outputs into ``o``. Returns ``(finite, ex_prev, ex, F)``: whether
-    the new state is finite, the tendon excursion before and after the step (m) and the tendon
-    force after it (N). The env step (:func:`env_step`: ``action_repeat`` of these at the
+    ``bi``) writing the step's outputs into ``o``. Returns ``(finite, ex, F)``: whether the new
+    state is finite, the tendon excursion after the step (m) and the tendon force there (N). The env step (:func:`env_step`: ``action_repeat`` of these at the
     action's current) and the optimal planner's candidate rollouts
     (:func:`sma_grip_env.controllers.optimal._rollout_kernel`) both step through it."""
     relax = stp.relaxation
@@ -143,7 +142,7 @@ def transition_1(x, bi, cur, thr, kinr, fm, fo, tkk, stp, o):
     ex = _excursion(x, fm.r_m)
     F = S.tendon_1(ex, xi1, fo)[0]
     tk.advance_1(tkk, x[X_BOOK:X_ACTION], bi, ex_prev, T0, ex, F, T1, joule, o)
-    return finite, ex_prev, ex, F
+    return finite, ex, F
 
 
 @njit
@@ -174,7 +173,7 @@ def _env_step_one(e, Pe, X, XI, obs, fm, fo, tkk, stp):
     cur_last = cur
     for k in range(stp.action_repeat):
         cur_last = 0.0 if stp.release_interlock and not tk.grip_command_1(bi[tk.I_PHASE]) else cur
-        finite, _, ex, F = transition_1(x, bi, cur_last, thr, kinr, fm, fo, tkk, stp, o)
+        finite, ex, F = transition_1(x, bi, cur_last, thr, kinr, fm, fo, tkk, stp, o)
         if not finite:
             status = NON_FINITE
         T1 = x[X_T]

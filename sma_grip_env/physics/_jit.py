@@ -41,7 +41,7 @@ njit = nb.njit(cache=True, nogil=True, error_model="numpy")
 # reference-counts every array an argument holds at every call that is not inlined.
 # Inlining is paid at compile time: numba types and lowers an inlined function again at every
 # call site, transitively, so a large function reached from several sites of one kernel is
-# a plain njit (thermal._enthalpy_once_1 / _solve_enthalpy_1, system._finger_step,
+# a plain njit (thermal._enthalpy_once_1 / _solve_enthalpy_1, system.finger_step,
 # envs.kernel._env_step_one): inlined, the enthalpy solver alone appeared four times in the
 # env step, whose cold compile took ~60 s instead of ~20 s.
 njit_inline = nb.njit(cache=True, nogil=True, inline="always", error_model="numpy")

@@ -36,8 +36,8 @@ def _solve3(M, b0, b1, b2):
 
 @njit_inline
 def _point_1(t, y, xi_a, xi_b, t_a, h, fm, fo, relax):
-    """What the right-hand side, its Jacobian and its time derivative share at (t, y): xi
-    (linear over [t_a, t_a + h]), the joint angles, the tendon force with its two slopes
+    """What the right-hand side, its Jacobian and its time derivative share at (t, y) (xi
+    linear over [t_a, t_a + h]): the joint angles, the tendon force with its two slopes
     (:func:`physics.tendon.tendon_1`), M(q) (row-order 9-tuple), each joint's contact torque
     and slope (zeros without stops) and each Maxwell branch's rate and slope (zeros without
     relaxation; the linear dashpot's are not needed here). Computed once per point by
@@ -57,13 +57,13 @@ def _point_1(t, y, xi_a, xi_b, t_a, h, fm, fo, relax):
         w0 = fg.maxwell_rate_1(th0 - y[6], fm.relax_time_s, fm.relax_flow_angle_rad)
         w1 = fg.maxwell_rate_1(th1 - y[7], fm.relax_time_s, fm.relax_flow_angle_rad)
         w2 = fg.maxwell_rate_1(th2 - y[8], fm.relax_time_s, fm.relax_flow_angle_rad)
-    return xi, th0, th1, th2, Fr, M, (c0, c1, c2), (w0, w1, w2)
+    return th0, th1, th2, Fr, M, (c0, c1, c2), (w0, w1, w2)
 
 
 @njit_inline
 def _rhs_at(y, pt, fm, coriolis, relax):
     """dy/dt (see :func:`finger_rhs`) from the shared terms ``pt`` of :func:`_point_1`."""
-    _, th0, th1, th2, Fr, M, c, w = pt
+    th0, th1, th2, Fr, M, c, w = pt
     F = Fr[0]
     q0, q1, q2 = y[0], y[1], y[2]
     v0, v1, v2 = y[3], y[4], y[5]
@@ -130,7 +130,7 @@ def _add_tridiag(M9, k, s):
 @njit_inline
 def _jac_at(y, pt, fm, relax):
     """The Jacobian of :func:`finger_jac` from the shared terms ``pt`` of :func:`_point_1`."""
-    _, _, _, _, Fr, M, c, w = pt
+    _, _, _, Fr, M, c, w = pt
     n = y.shape[0]
     dF = -Fr[1]
     sv = (fm.r_m[0] - fm.r_m[1], fm.r_m[1] - fm.r_m[2], fm.r_m[2])
@@ -201,7 +201,7 @@ def finger_jac(t, y, xi_a, xi_b, t_a, h, fm, fo, coriolis, relax):
 @njit_inline
 def _dfdt_at(y, pt, xi_a, xi_b, h, fm):
     """The time derivative of :func:`finger_dfdt` from the shared terms ``pt`` of :func:`_point_1`."""
-    Fr, M = pt[4], pt[5]
+    Fr, M = pt[3], pt[4]
     dF = Fr[2] * (xi_b - xi_a) / h
     out = np.zeros(y.shape[0])
     out[3], out[4], out[5] = _solve3(M, (fm.r_m[0] - fm.r_m[1]) * dF, (fm.r_m[1] - fm.r_m[2]) * dF, fm.r_m[2] * dF)
