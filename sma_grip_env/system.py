@@ -35,7 +35,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from .integrators import Integrator, ros2_step_fused, step_by_method
+from .integrators import Integrator, ros2_step_w, step_by_method
 from .params.base import ParameterError
 from .params.presets import ModelParams
 from .physics import finger as fg
@@ -43,7 +43,7 @@ from .physics import kinetics as kn
 from .physics import tendon as td
 from .physics import thermal
 from .physics._jit import entry_point, njit
-from .physics.dynamics import finger_dfdt, finger_jac, finger_rhs, finger_stage_1
+from .physics.dynamics import finger_dfdt, finger_jac, finger_rhs, finger_stage_w, finger_w_factor, finger_w_solve
 from .physics.tendon import ForceK, tendon_1, tendon_force_1, tendon_force_of_excursion_1
 from .scenes import SCENES, Scene, get_scene
 
@@ -158,10 +158,12 @@ def finger_step(method, t, y, h, args):
     calibration's stage drive and the stability bench's xi-driven finger) share one compiled
     copy of the four integrators instead of typing them once per call site.
     ROS2 takes its first stage's right-hand side, Jacobian and f_t from one call
-    (:func:`physics.dynamics.finger_stage_1`: the tendon force, M(q), the stops and the Maxwell
-    branches once instead of three times; the same numbers)."""
+    (:func:`physics.dynamics.finger_stage_w`: the tendon force, M(q), the stops and the Maxwell
+    branches once instead of three times) and solves with W = I - g h J by the finger's block
+    elimination to 3x3 (:func:`physics.dynamics.finger_w_factor`, docs/model.md §5.3) instead of
+    a dense 9x9 LU."""
     if method == Integrator.ros2:
-        return ros2_step_fused(finger_stage_1, finger_rhs, t, y, h, args)
+        return ros2_step_w(finger_stage_w, finger_w_factor, finger_w_solve, finger_rhs, t, y, h, args)
     return step_by_method(method, finger_rhs, finger_jac, finger_dfdt, t, y, h, args)
 
 

@@ -198,13 +198,15 @@ def test_fixed_step_matches_reference_with_every_new_term():
     assert dT < 0.05, dT
 
 
-# ---------------------------------------------------------------- the thesis preset, bit for bit
-def test_thesis_env_bit_identical_to_the_first_pass():
+# ---------------------------------------------------------------- the thesis preset, as first recorded
+def test_thesis_env_equal_to_the_first_pass():
     """The second-pass physics leaves the pinned `thesis` preset alone: observations and
     rewards of SMAGripThesis-v0 in every scene, 1500 random-action steps across resets, equal
-    to the float64 bit those recorded at commit 40b7bab (tests/data/thesis_first_pass.npz,
-    written by that commit's code with the reward defaults of the time, given here
-    explicitly)."""
+    to those recorded at commit 40b7bab (tests/data/thesis_first_pass.npz, written by that
+    commit's code with the reward defaults of the time, given here explicitly). The float32
+    observations bit for bit; the float64 rewards to round-off since the env's ROS2 solves its
+    stage systems by block elimination instead of a dense LU (docs/model.md §5.3: the same
+    method, W-solves equal to round-off) — 4.4e-16 at most when that changed, so 1e-15 here."""
     from pathlib import Path
 
     import gymnasium as gym
@@ -223,7 +225,9 @@ def test_thesis_env_bit_identical_to_the_first_pass():
             rows.append(np.concatenate([obs.astype(np.float64), [r]]))
             if term or trunc:
                 obs, _ = env.reset()
-        np.testing.assert_array_equal(np.array(rows), rec[scene], err_msg=scene)
+        rows = np.array(rows)
+        np.testing.assert_array_equal(rows[:, :-1], rec[scene][:, :-1], err_msg=scene)
+        np.testing.assert_allclose(rows[:, -1], rec[scene][:, -1], rtol=0.0, atol=1e-15, err_msg=scene)
 
 
 def test_kernel_applies_the_stress_shift():

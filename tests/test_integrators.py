@@ -19,8 +19,9 @@ import numpy as np
 import pytest
 from scipy.linalg import expm
 
-from sma_grip_env.integrators import METHODS, ros2_step, ros2_step_fused, step_by_method
-from sma_grip_env.physics.dynamics import finger_dfdt, finger_jac, finger_rhs, finger_stage_1
+from sma_grip_env.integrators import METHODS, ros2_step, ros2_step_fused, ros2_step_w, step_by_method
+from sma_grip_env.physics.dynamics import finger_dfdt, finger_jac, finger_rhs, finger_stage_1, finger_stage_w, \
+    finger_w_factor, finger_w_solve
 
 LAM = -3.0
 
@@ -204,3 +205,60 @@ def test_fused_first_stage_is_the_three_evaluations(preset):
             np.testing.assert_array_equal(ft, finger_dfdt(t, y, *args))
             np.testing.assert_array_equal(_ros2_one_stage_call(t, y, 0.005, args), _ros2_three_calls(t, y, 0.005, args))
     assert n_contact >= 6   # the stops were in play
+
+
+# ---- ROS2 with the finger's own W solve (block elimination to 3x3) --------------------------
+@numba.njit
+def _w_solve_structured(t, y, s, b, args):
+    f, blocks, ft = finger_stage_w(t, y, *args)
+    x = b.copy()
+    finger_w_solve(finger_w_factor(blocks, s), x)
+    return f, ft, x
+
+
+@numba.njit
+def _ros2_structured(t, y, h, args):
+    return ros2_step_w(finger_stage_w, finger_w_factor, finger_w_solve, finger_rhs, t, y, h, args)
+
+
+@pytest.mark.parametrize("preset", ["default", "thesis", "uncalibrated"])
+def test_structured_w_solve_is_the_dense_solve(preset):
+    """``physics.dynamics.finger_w_factor`` / ``finger_w_solve`` (W = I - s J reduced to a 3x3
+    system by block elimination, docs/model.md §5.3) solve what a dense solve of the 9x9 (6x6
+    without relaxation) W built from ``finger_jac`` solves — to round-off: ``numpy.linalg.solve``
+    (LAPACK's LU, an independent solver) is the reference, for s from 1e-5 to 1 (the sub-steps
+    of every scene, and far beyond: the Eyring dashpot's slope makes 1 + s g span 1..1e13), with
+    joints inside and beyond their stops; ``ros2_step_w`` over it equals the dense ``ros2_step``
+    to the same round-off, and the stage's f and f_t are ``finger_rhs``'s and ``finger_dfdt``'s
+    bit for bit."""
+    from sma_grip_env import system as S
+    from sma_grip_env.params import PRESETS
+    from sma_grip_env.physics.finger import scalar_model
+
+    model = S.build_model(PRESETS[preset].params)
+    fm, fo = scalar_model(model.finger), model.force
+    rng = np.random.default_rng(5)
+    thc = np.asarray(model.finger.contact_angle_rad)
+    worst_solve = worst_step = 0.0
+    for k in range(12):
+        theta = rng.uniform(0.0, 1.2, 3) if k % 2 else thc + rng.uniform(-0.02, 0.08, 3)
+        q = np.cumsum(theta)
+        for relax in (True, False):
+            # over-strains up to 10 flow angles: cosh up to ~1e4 in the Eyring slope
+            y = np.concatenate([q, rng.uniform(-5, 5, 3)] + ([theta - rng.uniform(-0.3, 0.3, 3)] if relax else []))
+            args = (0.2 + 0.05 * k, 0.3 + 0.05 * k, 0.01, 0.005, fm, fo, True, relax)
+            t = 0.0125
+            for s in (1e-5, 1e-3, 0.0085, 0.1, 1.0):
+                b = rng.normal(size=y.shape[0]) * np.r_[np.full(3, 0.1), np.full(3, 10.0), np.full(y.shape[0] - 6, 0.1)]
+                W = np.eye(y.shape[0]) - s * finger_jac(t, y, *args)
+                ref = np.linalg.solve(W, b)
+                f, ft, x = _w_solve_structured(t, y, s, b, args)
+                np.testing.assert_array_equal(f, finger_rhs(t, y, *args))
+                np.testing.assert_array_equal(ft, finger_dfdt(t, y, *args))
+                # W's condition number bounds what any backward-stable solve can agree to
+                err = np.max(np.abs(x - ref)) / (np.max(np.abs(ref)) * np.linalg.cond(W, np.inf))
+                worst_solve = max(worst_solve, err)
+            ys, yd = _ros2_structured(t, y, 0.005, args), _ros2_three_calls(t, y, 0.005, args)
+            worst_step = max(worst_step, np.max(np.abs(ys - yd) / np.maximum(np.abs(yd), 1e-3)))
+    assert worst_solve < 1e-15, worst_solve
+    assert worst_step < 1e-12, worst_step

@@ -112,27 +112,42 @@ def rk4_step(f, jac, dfdt, t, y, h, args):
 
 
 @njit_inline
-def _ros2_from(W, ft, k1, f, t, y, h, args):
-    """ROS2 from its first stage's evaluations at (t, y): W = J (overwritten by I - g h J),
-    ft = f_t and k1 = f (both overwritten); see :func:`ros2_step`."""
-    n = y.shape[0]
-    gh = ROS2_GAMMA * h
+def dense_w_factor(J, gh):
+    """W = I - gh J for a dense Jacobian (overwritten), factored by :func:`lu_factor_small`'s
+    elimination: the linear solve :func:`ros2_step` uses."""
+    n = J.shape[0]
     for i in range(n):
         for j in range(n):
-            W[i, j] *= -gh
-        W[i, i] += 1.0
+            J[i, j] *= -gh
+        J[i, i] += 1.0
+    return _lu_factor_inplace(J)
+
+
+@njit_inline
+def dense_w_solve(F, x):
+    """x <- W^-1 x in place for W factored by :func:`dense_w_factor`."""
+    _lu_solve_inplace(F[0], F[1], x)
+
+
+@njit_inline
+def _ros2_from(w_factor, w_solve, Jop, ft, k1, f, t, y, h, args):
+    """ROS2 from its first stage's evaluations at (t, y): the Jacobian ``Jop`` (in whatever
+    form ``w_factor(Jop, g h)`` factors W = I - g h J from; ``w_solve(F, x)`` then overwrites x
+    by W^-1 x), ft = f_t and k1 = f (both overwritten); see :func:`ros2_step`."""
+    n = y.shape[0]
+    gh = ROS2_GAMMA * h
+    F = w_factor(Jop, gh)
     for i in range(n):
         ft[i] *= gh
         k1[i] += ft[i]
-    LU, piv = _lu_factor_inplace(W)
-    _lu_solve_inplace(LU, piv, k1)
+    w_solve(F, k1)
     ys = np.empty(n)
     for i in range(n):
         ys[i] = y[i] + h * k1[i]
     k2 = f(t + h, ys, *args)
     for i in range(n):
         k2[i] = k2[i] - 2.0 * k1[i] - ft[i]
-    _lu_solve_inplace(LU, piv, k2)
+    w_solve(F, k2)
     for i in range(n):
         ys[i] = y[i] + 1.5 * h * k1[i] + 0.5 * h * k2[i]
     return ys
@@ -149,7 +164,8 @@ def ros2_step(f, jac, dfdt, t, y, h, args):
     are fresh, so they are overwritten in place (the step allocates only its stage point
     and the pivots; the operations and their order are those of the formulas above).
     """
-    return _ros2_from(jac(t, y, *args), dfdt(t, y, *args), f(t, y, *args), f, t, y, h, args)
+    return _ros2_from(dense_w_factor, dense_w_solve, jac(t, y, *args), dfdt(t, y, *args), f(t, y, *args),
+                      f, t, y, h, args)
 
 
 @njit_inline
@@ -158,7 +174,18 @@ def ros2_step_fused(stage, f, t, y, h, args):
     ``stage(t, y, *args) -> (f, J, f_t)`` (a model that shares their terms computes them
     once); the same numbers when ``stage`` returns what ``f``, ``jac`` and ``dfdt`` would."""
     k1, W, ft = stage(t, y, *args)
-    return _ros2_from(W, ft, k1, f, t, y, h, args)
+    return _ros2_from(dense_w_factor, dense_w_solve, W, ft, k1, f, t, y, h, args)
+
+
+@njit_inline
+def ros2_step_w(stage, w_factor, w_solve, f, t, y, h, args):
+    """:func:`ros2_step_fused` with the model's own linear solve: ``stage`` returns (f, Jop,
+    f_t) with the Jacobian in a form of the model's choosing, ``w_factor(Jop, g h)`` factors
+    W = I - g h J from it and ``w_solve(F, x)`` overwrites x by W^-1 x (a structured Jacobian
+    solved by block elimination instead of a dense LU: the same method, W-solves equal to
+    round-off)."""
+    k1, Jop, ft = stage(t, y, *args)
+    return _ros2_from(w_factor, w_solve, Jop, ft, k1, f, t, y, h, args)
 
 
 @njit_inline

@@ -128,10 +128,12 @@ def _add_tridiag(M9, k, s):
 
 
 @njit_inline
-def _jac_at(y, pt, fm, relax):
-    """The Jacobian of :func:`finger_jac` from the shared terms ``pt`` of :func:`_point_1`."""
+def _jac_blocks(pt, fm, relax):
+    """The blocks of :func:`finger_jac` from the shared terms ``pt`` of :func:`_point_1`:
+    (M, Kq, Bd, Kr, g, relax) with J = [[0, I, 0], [-M^-1 Kq, -M^-1 Bd, M^-1 A^T diag(Kr)],
+    [diag(g) A, 0, -diag(g)]] (the last block row and column only with ``relax``); M, Kq and
+    Bd row-order 9-tuples, Kr and g 3-tuples (g zeros without relaxation)."""
     _, _, _, Fr, M, c, w = pt
-    n = y.shape[0]
     dF = -Fr[1]
     sv = (fm.r_m[0] - fm.r_m[1], fm.r_m[1] - fm.r_m[2], fm.r_m[2])
     Kr = fm.K_relax_Nm_per_rad
@@ -152,6 +154,22 @@ def _jac_at(y, pt, fm, relax):
     if fm.contact_stiffness_Nm_per_rad > 0.0:
         Kq = _add_tridiag(Kq, Kc, 1.0)
         Bd = _add_tridiag(Bd, Kc, fm.beta_rayleigh_s)
+    # theta_v' = g(A q - theta_v), g' = 1 / tau (linear dashpot) or cosh(...) / tau (Eyring)
+    g = (0.0, 0.0, 0.0)
+    if relax:
+        if fm.relax_flow_angle_rad > 0.0:
+            g = (w[0][1], w[1][1], w[2][1])
+        else:
+            g = (1.0 / fm.relax_time_s, 1.0 / fm.relax_time_s, 1.0 / fm.relax_time_s)
+    return M, Kq, Bd, (Kr[0], Kr[1], Kr[2]), g, relax
+
+
+@njit_inline
+def _jac_at(y, pt, fm, relax):
+    """The Jacobian of :func:`finger_jac` from the shared terms ``pt`` of :func:`_point_1`:
+    the blocks of :func:`_jac_blocks` assembled as a dense matrix."""
+    M, Kq, Bd, Kr, g, _ = _jac_blocks(pt, fm, relax)
+    n = y.shape[0]
     Minv = fg.inv3_entries(M)
     J = np.zeros((n, n))
     for i in range(3):
@@ -170,19 +188,14 @@ def _jac_at(y, pt, fm, relax):
             J[3 + i, 6] = Minv[3 * i] * Kr[0]
             J[3 + i, 7] = -Minv[3 * i] * Kr[1] + Minv[3 * i + 1] * Kr[1]
             J[3 + i, 8] = -Minv[3 * i + 1] * Kr[2] + Minv[3 * i + 2] * Kr[2]
-        # theta_v' = g(A q - theta_v), g' = 1 / tau (linear dashpot) or cosh(...) / tau (Eyring)
-        if fm.relax_flow_angle_rad > 0.0:
-            g0, g1, g2 = w[0][1], w[1][1], w[2][1]
-        else:
-            g0 = g1 = g2 = 1.0 / fm.relax_time_s
-        J[6, 0] = g0
-        J[7, 0] = -g1
-        J[7, 1] = g1
-        J[8, 1] = -g2
-        J[8, 2] = g2
-        J[6, 6] = -g0
-        J[7, 7] = -g1
-        J[8, 8] = -g2
+        J[6, 0] = g[0]
+        J[7, 0] = -g[1]
+        J[7, 1] = g[1]
+        J[8, 1] = -g[2]
+        J[8, 2] = g[2]
+        J[6, 6] = -g[0]
+        J[7, 7] = -g[1]
+        J[8, 8] = -g[2]
     return J
 
 
@@ -222,3 +235,68 @@ def finger_stage_1(t, y, xi_a, xi_b, t_a, h, fm, fo, coriolis, relax):
     The same numbers as the three calls."""
     pt = _point_1(t, y, xi_a, xi_b, t_a, h, fm, fo, relax)
     return _rhs_at(y, pt, fm, coriolis, relax), _jac_at(y, pt, fm, relax), _dfdt_at(y, pt, xi_a, xi_b, h, fm)
+
+
+@njit
+def finger_stage_w(t, y, xi_a, xi_b, t_a, h, fm, fo, coriolis, relax):
+    """:func:`finger_stage_1` with the Jacobian as its blocks (:func:`_jac_blocks`) instead of
+    a dense matrix: the first stage of ROS2 with the finger's own W solve
+    (:func:`finger_w_factor`, :func:`finger_w_solve`; docs/model.md §5.3)."""
+    pt = _point_1(t, y, xi_a, xi_b, t_a, h, fm, fo, relax)
+    return _rhs_at(y, pt, fm, coriolis, relax), _jac_blocks(pt, fm, relax), _dfdt_at(y, pt, xi_a, xi_b, h, fm)
+
+
+@njit_inline
+def finger_w_factor(blocks, s):
+    """W = I - s J for the finger's Jacobian blocks (:func:`_jac_blocks`), reduced by block
+    elimination to a 3x3 system in the velocity part (docs/model.md §5.3).
+
+    With x = (x_q, x_v, x_th) and b alike, W x = b reads x_q = b_q + s x_v,
+    (1 + s g_i) x_th,i = b_th,i + s g_i (A x_q)_i and M x_v + s (Kq x_q + Bd x_v - A^T diag(Kr) x_th)
+    = M b_v; eliminating x_q and x_th leaves S x_v = M b_v - s Ke b_q + s A^T (Kr d b_th) with
+    d_i = 1 / (1 + s g_i), Ke = Kq - s A^T diag(Kr d g) A and S = M + s Bd + s^2 Ke (Ke = Kq
+    without relaxation). S is factored by its adjugate: ~100 flops for what a dense LU of the
+    9x9 W does in ~600, and no pivoting branches. Returns what :func:`finger_w_solve` takes."""
+    M, Kq, Bd, Kr, g, relax = blocks
+    d = (1.0, 1.0, 1.0)
+    kd = (0.0, 0.0, 0.0)
+    Ke = Kq
+    if relax:
+        d = (1.0 / (1.0 + s * g[0]), 1.0 / (1.0 + s * g[1]), 1.0 / (1.0 + s * g[2]))
+        kd = (Kr[0] * d[0], Kr[1] * d[1], Kr[2] * d[2])
+        Ke = _add_tridiag(Kq, (kd[0] * g[0], kd[1] * g[1], kd[2] * g[2]), -s)
+    s2 = s * s
+    a, b, c = M[0] + s * Bd[0] + s2 * Ke[0], M[1] + s * Bd[1] + s2 * Ke[1], M[2] + s * Bd[2] + s2 * Ke[2]
+    dd, e, f = M[3] + s * Bd[3] + s2 * Ke[3], M[4] + s * Bd[4] + s2 * Ke[4], M[5] + s * Bd[5] + s2 * Ke[5]
+    gg, hh, ii = M[6] + s * Bd[6] + s2 * Ke[6], M[7] + s * Bd[7] + s2 * Ke[7], M[8] + s * Bd[8] + s2 * Ke[8]
+    adj = (e * ii - f * hh, c * hh - b * ii, b * f - c * e,
+           f * gg - dd * ii, a * ii - c * gg, c * dd - a * f,
+           dd * hh - e * gg, b * gg - a * hh, a * e - b * dd)
+    det = a * adj[0] + b * adj[3] + c * adj[6]
+    return M, Ke, s, d, g, kd, adj, det, relax
+
+
+@njit_inline
+def finger_w_solve(F, x):
+    """x <- W^-1 x in place for W factored by :func:`finger_w_factor`."""
+    M, Ke, s, d, g, kd, adj, det, relax = F
+    bq0, bq1, bq2 = x[0], x[1], x[2]
+    bv0, bv1, bv2 = x[3], x[4], x[5]
+    r0 = (M[0] * bv0 + M[1] * bv1 + M[2] * bv2) - s * (Ke[0] * bq0 + Ke[1] * bq1 + Ke[2] * bq2)
+    r1 = (M[3] * bv0 + M[4] * bv1 + M[5] * bv2) - s * (Ke[3] * bq0 + Ke[4] * bq1 + Ke[5] * bq2)
+    r2 = (M[6] * bv0 + M[7] * bv1 + M[8] * bv2) - s * (Ke[6] * bq0 + Ke[7] * bq1 + Ke[8] * bq2)
+    if relax:
+        u0, u1, u2 = kd[0] * x[6], kd[1] * x[7], kd[2] * x[8]
+        r0 += s * (u0 - u1)
+        r1 += s * (u1 - u2)
+        r2 += s * u2
+    v0 = (adj[0] * r0 + adj[1] * r1 + adj[2] * r2) / det
+    v1 = (adj[3] * r0 + adj[4] * r1 + adj[5] * r2) / det
+    v2 = (adj[6] * r0 + adj[7] * r1 + adj[8] * r2) / det
+    q0, q1, q2 = bq0 + s * v0, bq1 + s * v1, bq2 + s * v2
+    x[0], x[1], x[2] = q0, q1, q2
+    x[3], x[4], x[5] = v0, v1, v2
+    if relax:
+        x[6] = d[0] * (x[6] + s * g[0] * q0)
+        x[7] = d[1] * (x[7] + s * g[1] * (q1 - q0))
+        x[8] = d[2] * (x[8] + s * g[2] * (q2 - q1))
