@@ -450,3 +450,37 @@ def test_tuple_form_of_the_finger_model_holds_the_same_numbers(preset):
     # and the equations give the same numbers on either form
     q = np.array([0.3, 0.7, 1.2])
     assert fg.mass_matrix_1(q, fm).tolist() == fg.mass_matrix_1(q, fg.scalar_model(fm)).tolist()
+
+
+# ---- the hot path's trigonometry and the Eyring dashpot, against the libm functions --------
+def test_link_trig_differences_are_the_libm_values():
+    """``link_trig_1`` forms cos / sin of q_j - q_k by angle addition from the links' own
+    cosines and sines (six libm calls instead of nine per point): within 4e-16 absolute of
+    ``math.cos`` / ``math.sin`` of the difference, over the finger's range and beyond."""
+    from sma_grip_env.physics import finger as fg
+
+    rng = np.random.default_rng(7)
+    worst = 0.0
+    for q in rng.uniform(-4.0, 4.0, size=(2000, 3)):
+        c, s, cd, sd = fg.link_trig_1(*q)
+        assert c == tuple(math.cos(x) for x in q) and s == tuple(math.sin(x) for x in q)
+        for v, (j, k) in zip(range(3), ((0, 1), (0, 2), (1, 2))):
+            worst = max(worst, abs(cd[v] - math.cos(q[j] - q[k])), abs(sd[v] - math.sin(q[j] - q[k])))
+    assert worst < 4e-16, worst
+
+
+def test_eyring_dashpot_from_one_expm1_is_sinh_and_cosh():
+    """``maxwell_rate_1`` takes sinh and cosh of the over-strain from one ``expm1``: within
+    4 ulp (relative 1e-15) of ``math.sinh`` / ``math.cosh`` from 1e-300 to the cap of 30 flow
+    angles, both signs (no cancellation near zero: the linear dashpot's limit is kept)."""
+    from sma_grip_env.physics import finger as fg
+
+    tau, phi = 7.0, 0.02
+    u = np.concatenate([np.geomspace(1e-300, fg.MAXWELL_FLOW_CAP, 4000), np.linspace(0.0, 30.0, 3001)])
+    worst = 0.0
+    for x in np.concatenate([u, -u]):
+        rate, slope = fg.maxwell_rate_1(x * phi, tau, phi)
+        ur = x * phi / phi
+        worst = max(worst, abs(rate - phi / tau * math.sinh(ur)) / max(abs(phi / tau * math.sinh(ur)), 1e-320),
+                    abs(slope - math.cosh(ur) / tau) / (math.cosh(ur) / tau))
+    assert worst < 1e-15, worst

@@ -39,13 +39,15 @@ def _point_1(t, y, xi_a, xi_b, t_a, h, fm, fo, relax):
     """What the right-hand side, its Jacobian and its time derivative share at (t, y) (xi
     linear over [t_a, t_a + h]): the joint angles, the tendon force with its two slopes
     (:func:`physics.tendon.tendon_1`), M(q) (row-order 9-tuple), each joint's contact torque
-    and slope (zeros without stops) and each Maxwell branch's rate and slope (zeros without
-    relaxation; the linear dashpot's are not needed here). Computed once per point by
+    and slope (zeros without stops), each Maxwell branch's rate and slope (zeros without
+    relaxation; the linear dashpot's are not needed here) and the links' trigonometry
+    (:func:`physics.finger.link_trig_1`, for g(q) and c(q, q')). Computed once per point by
     :func:`finger_stage_1`, once per call by the three functions alone: the same numbers."""
     xi = xi_a + (t - t_a) / h * (xi_b - xi_a)
     th0, th1, th2 = y[0], y[1] - y[0], y[2] - y[1]
     Fr = td.tendon_1(fg.excursion_1(th0, th1, th2, fm.r_m), xi, fo)
-    M = fg.mass_matrix_entries(y[0], y[1], y[2], fm)
+    tr = fg.link_trig_1(y[0], y[1], y[2])
+    M = fg.mass_matrix_trig(tr, fm)
     c0 = c1 = c2 = (0.0, 0.0)
     if fm.contact_stiffness_Nm_per_rad > 0.0:
         thc, k_c, w_c = fm.contact_angle_rad, fm.contact_stiffness_Nm_per_rad, fm.contact_smoothing_rad
@@ -57,13 +59,13 @@ def _point_1(t, y, xi_a, xi_b, t_a, h, fm, fo, relax):
         w0 = fg.maxwell_rate_1(th0 - y[6], fm.relax_time_s, fm.relax_flow_angle_rad)
         w1 = fg.maxwell_rate_1(th1 - y[7], fm.relax_time_s, fm.relax_flow_angle_rad)
         w2 = fg.maxwell_rate_1(th2 - y[8], fm.relax_time_s, fm.relax_flow_angle_rad)
-    return th0, th1, th2, Fr, M, (c0, c1, c2), (w0, w1, w2)
+    return th0, th1, th2, Fr, M, (c0, c1, c2), (w0, w1, w2), tr
 
 
 @njit_inline
 def _rhs_at(y, pt, fm, coriolis, relax):
     """dy/dt (see :func:`finger_rhs`) from the shared terms ``pt`` of :func:`_point_1`."""
-    th0, th1, th2, Fr, M, c, w = pt
+    th0, th1, th2, Fr, M, c, w, tr = pt
     F = Fr[0]
     q0, q1, q2 = y[0], y[1], y[2]
     v0, v1, v2 = y[3], y[4], y[5]
@@ -79,7 +81,7 @@ def _rhs_at(y, pt, fm, coriolis, relax):
         t1 -= c[1][0] + fm.beta_rayleigh_s * c[1][1] * (v1 - v0)
         t2 -= c[2][0] + fm.beta_rayleigh_s * c[2][1] * (v2 - v1)
     Ka, Bd = fm.K_abs_Nm_per_rad, fm.B_Nms_per_rad
-    g0, g1, g2 = fg.gravity_entries(q0, q1, q2, fm)
+    g0, g1, g2 = fg.gravity_trig(tr, fm)
     r0 = t0 - t1 - (Ka[0][0] * q0 + Ka[0][1] * q1 + Ka[0][2] * q2) - (Bd[0][0] * v0 + Bd[0][1] * v1 + Bd[0][2] * v2) \
         - g0
     r1 = t1 - t2 - (Ka[1][0] * q0 + Ka[1][1] * q1 + Ka[1][2] * q2) - (Bd[1][0] * v0 + Bd[1][1] * v1 + Bd[1][2] * v2) \
@@ -87,7 +89,7 @@ def _rhs_at(y, pt, fm, coriolis, relax):
     r2 = t2 - (Ka[2][0] * q0 + Ka[2][1] * q1 + Ka[2][2] * q2) - (Bd[2][0] * v0 + Bd[2][1] * v1 + Bd[2][2] * v2) \
         - g2
     if coriolis:
-        c0, c1, c2 = fg.coriolis_entries(q0, q1, q2, v0, v1, v2, fm)
+        c0, c1, c2 = fg.coriolis_trig(tr, v0, v1, v2, fm)
         r0 -= c0
         r1 -= c1
         r2 -= c2
@@ -133,7 +135,7 @@ def _jac_blocks(pt, fm, relax):
     (M, Kq, Bd, Kr, g, relax) with J = [[0, I, 0], [-M^-1 Kq, -M^-1 Bd, M^-1 A^T diag(Kr)],
     [diag(g) A, 0, -diag(g)]] (the last block row and column only with ``relax``); M, Kq and
     Bd row-order 9-tuples, Kr and g 3-tuples (g zeros without relaxation)."""
-    _, _, _, Fr, M, c, w = pt
+    _, _, _, Fr, M, c, w, _ = pt
     dF = -Fr[1]
     sv = (fm.r_m[0] - fm.r_m[1], fm.r_m[1] - fm.r_m[2], fm.r_m[2])
     Kr = fm.K_relax_Nm_per_rad

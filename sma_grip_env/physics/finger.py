@@ -184,15 +184,35 @@ def tendon_excursion(theta, fm: FingerModel):
 
 # ---------------------------------------------------------------- dynamics
 @njit_inline
-def mass_matrix_entries(q0, q1, q2, fm):
+def link_trig_1(q0, q1, q2):
+    """(cos q_j, sin q_j) of the three absolute link angles, and cos / sin of their differences
+    by the angle-addition formulas: ((c0, c1, c2), (s0, s1, s2), (c01, c02, c12), (s01, s02, s12))
+    with c_jk = cos(q_j - q_k), s_jk = sin(q_j - q_k). Six libm calls for the nine values that
+    M(q), g(q) and c(q, q') take at one point (the differences agree with cos / sin of q_j - q_k
+    to ~1e-16 absolute)."""
+    c0, c1, c2 = math.cos(q0), math.cos(q1), math.cos(q2)
+    s0, s1, s2 = math.sin(q0), math.sin(q1), math.sin(q2)
+    return ((c0, c1, c2), (s0, s1, s2),
+            (c0 * c1 + s0 * s1, c0 * c2 + s0 * s2, c1 * c2 + s1 * s2),
+            (s0 * c1 - c0 * s1, s0 * c2 - c0 * s2, s1 * c2 - c1 * s2))
+
+
+@njit_inline
+def mass_matrix_trig(tr, fm):
     """M(q) of :func:`mass_matrix_1` as a 9-tuple in row order (no array: the hot path
-    solves with it directly)."""
+    solves with it directly), from :func:`link_trig_1`'s values."""
     mu, J = fm.mu_kgm2, fm.J_com_kgm2
-    # cos is even (and exactly so in IEEE libms: cos(-x) == cos(x)), so cos(q_k - q_j) = cos(q_j - q_k)
-    c01, c02, c12 = math.cos(q0 - q1), math.cos(q0 - q2), math.cos(q1 - q2)
+    # cos is even, so cos(q_k - q_j) = cos(q_j - q_k)
+    c01, c02, c12 = tr[2]
     return (mu[0][0] + J[0], mu[0][1] * c01, mu[0][2] * c02,
             mu[1][0] * c01, mu[1][1] + J[1], mu[1][2] * c12,
             mu[2][0] * c02, mu[2][1] * c12, mu[2][2] + J[2])
+
+
+@njit_inline
+def mass_matrix_entries(q0, q1, q2, fm):
+    """M(q) of :func:`mass_matrix_trig` at the link angles."""
+    return mass_matrix_trig(link_trig_1(q0, q1, q2), fm)
 
 
 @njit
@@ -207,21 +227,35 @@ def mass_matrix_1(q, fm):
 
 
 @njit_inline
-def coriolis_entries(q0, q1, q2, v0, v1, v2, fm):
+def coriolis_trig(tr, v0, v1, v2, fm):
     """c(q, q') of :func:`coriolis_1` as a 3-tuple: c_j = sum_k mu_jk sin(q_j - q_k) q'_k^2
-    written out (sin is odd, exactly so in IEEE libms: sin(q_k - q_j) = -sin(q_j - q_k)).
-    The finger ODE subtracts it; :func:`coriolis` is its array form."""
+    written out (sin is odd: sin(q_k - q_j) = -sin(q_j - q_k)), from :func:`link_trig_1`'s
+    values. The finger ODE subtracts it; :func:`coriolis` is its array form."""
     mu = fm.mu_kgm2
-    s01, s02, s12 = math.sin(q0 - q1), math.sin(q0 - q2), math.sin(q1 - q2)
+    s01, s02, s12 = tr[3]
     return (mu[0][1] * s01 * v1 * v1 + mu[0][2] * s02 * v2 * v2,
             -mu[1][0] * s01 * v0 * v0 + mu[1][2] * s12 * v2 * v2,
             -mu[2][0] * s02 * v0 * v0 - mu[2][1] * s12 * v1 * v1)
 
 
 @njit_inline
+def coriolis_entries(q0, q1, q2, v0, v1, v2, fm):
+    """c(q, q') of :func:`coriolis_trig` at the link angles."""
+    return coriolis_trig(link_trig_1(q0, q1, q2), v0, v1, v2, fm)
+
+
+@njit_inline
+def gravity_trig(tr, fm):
+    """g(q) of :func:`gravity_1` as a 3-tuple: g_j = dU_g/dq_j = g cos(q_j) sum_i m_i a_ij,
+    from :func:`link_trig_1`'s values."""
+    c0, c1, c2 = tr[0]
+    return fm.grav_Nm[0] * c0, fm.grav_Nm[1] * c1, fm.grav_Nm[2] * c2
+
+
+@njit_inline
 def gravity_entries(q0, q1, q2, fm):
-    """g(q) of :func:`gravity_1` as a 3-tuple: g_j = dU_g/dq_j = g cos(q_j) sum_i m_i a_ij."""
-    return fm.grav_Nm[0] * math.cos(q0), fm.grav_Nm[1] * math.cos(q1), fm.grav_Nm[2] * math.cos(q2)
+    """g(q) of :func:`gravity_trig` at the link angles (it reads only the cosines)."""
+    return gravity_trig(((math.cos(q0), math.cos(q1), math.cos(q2)),), fm)
 
 
 @njit
@@ -257,7 +291,12 @@ def maxwell_rate_1(strain, tau, phi):
     if phi <= 0.0:
         return strain / tau, 1.0 / tau
     u = min(max(strain / phi, -MAXWELL_FLOW_CAP), MAXWELL_FLOW_CAP)
-    return phi / tau * math.sinh(u), math.cosh(u) / tau
+    # sinh and cosh from one expm1 of |u| (no cancellation near u = 0 nor in m + 1): with
+    # m = e^|u| - 1, sinh |u| = m (m + 2) / (2 (m + 1)), cosh u = 1 + m^2 / (2 (m + 1)), sinh
+    # odd; within a few ulp of libm's
+    m = math.expm1(abs(u))
+    r = 0.5 * m / (m + 1.0)
+    return phi / tau * math.copysign(r * (m + 2.0), u), (1.0 + r * m) / tau
 
 
 @njit_inline
