@@ -610,6 +610,11 @@ def advance(book: Book, prev_state: S.State, state: S.State, joule, task: Task, 
             done, metrics)
 
 
+_PHASE_INDEX = tuple(np.int64(k) for k in range(len(PHASE_NAMES)))
+"""The phases' indices as numpy scalars, made once (numpy's int64 from a float costs ~0.7 µs, a
+fifth of the single env's Python per step)."""
+
+
 def step_info(book: Book, out_row, i: int, final: bool) -> dict[str, Any]:
     """The info dict of env ``i`` after a step (the single env's info; the vector env's final_info),
     from its output row (:data:`OUTPUTS`) as a list of floats."""
@@ -617,7 +622,7 @@ def step_info(book: Book, out_row, i: int, final: bool) -> dict[str, Any]:
     # readers of info keys such as TorchRL's need a dtype, and cannot batch strings
     f64 = np.float64
     info: dict[str, Any] = {"cost": f64(out_row[O_COST]), "episode_cost": f64(out_row[O_EPISODE_COST]),
-                            "current_A": f64(out_row[O_CURRENT]), "phase": np.int64(out_row[O_PHASE]),
+                            "current_A": f64(out_row[O_CURRENT]), "phase": _PHASE_INDEX[int(out_row[O_PHASE])],
                             "temperature_C": f64(out_row[O_TEMPERATURE_C])}
     if out_row[O_CYCLE_DONE]:
         info["cycle"] = dict(zip(METRICS, out_row[O_METRICS:]))
