@@ -114,13 +114,15 @@ def tendon_1(excursion, xi, fo):
     lo = u - c * F
     d = u - c * F / (1.0 + c * kd)       # Newton from the slack end
     tol = 1e-15 * (1.0 + abs(u))
+    exact = False
     for _ in range(TENDON_SOLVE_MAX_ITER):
         if not (lo < d < hi):              # strictly inside, else bisect (a Newton step onto an
             d = 0.5 * (lo + hi)            # end of the bracket can cycle between the ends)
         F, kd, kx = tendon_force_1(d, xi, fo)
         phi = d + c * F - u
         if phi == 0.0:
-            break
+            exact = True                   # F, kd, kx are the law's at this d already
+            break                          # (~3/4 of the solves along an episode end here)
         if phi > 0.0:
             hi = d
         else:
@@ -129,7 +131,8 @@ def tendon_1(excursion, xi, fo):
         d -= step
         if abs(step) <= tol or hi - lo <= tol:
             break
-    F, kd, kx = tendon_force_1(d, xi, fo)
+    if not exact:
+        F, kd, kx = tendon_force_1(d, xi, fo)
     den = 1.0 + c * kd
     return F, -kd / den, kx / den, d
 
