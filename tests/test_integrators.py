@@ -239,7 +239,7 @@ def test_structured_w_solve_is_the_dense_solve(preset):
     fm, fo = scalar_model(model.finger), model.force
     rng = np.random.default_rng(5)
     thc = np.asarray(model.finger.contact_angle_rad)
-    worst_solve = worst_step = 0.0
+    worst_solve = worst_step = worst_back = 0.0
     for k in range(12):
         theta = rng.uniform(0.0, 1.2, 3) if k % 2 else thc + rng.uniform(-0.02, 0.08, 3)
         q = np.cumsum(theta)
@@ -258,7 +258,12 @@ def test_structured_w_solve_is_the_dense_solve(preset):
                 # W's condition number bounds what any backward-stable solve can agree to
                 err = np.max(np.abs(x - ref)) / (np.max(np.abs(ref)) * np.linalg.cond(W, np.inf))
                 worst_solve = max(worst_solve, err)
+                # and the backward error, which cond(W) (1e6..1e11 here: q in rad, v in rad/s)
+                # does not loosen: a 1e-8 relative slip in one block gives 4e-11..2e-9
+                back = np.max(np.abs(W @ x - b)) / (np.linalg.norm(W, np.inf) * np.max(np.abs(x)))
+                worst_back = max(worst_back, back)
             ys, yd = _ros2_structured(t, y, 0.005, args), _ros2_three_calls(t, y, 0.005, args)
             worst_step = max(worst_step, np.max(np.abs(ys - yd) / np.maximum(np.abs(yd), 1e-3)))
     assert worst_solve < 1e-15, worst_solve
+    assert worst_back < 50 * np.finfo(float).eps, worst_back
     assert worst_step < 1e-12, worst_step

@@ -237,6 +237,20 @@ def test_churchill_chu_against_tabulated_air():
     assert float(thermal.churchill_chu_h_W_m2K(T, T_AMB, D_WIRE)) == pytest.approx(Nu * k / D_WIRE, rel=0.02)
 
 
+def test_churchill_chu_is_finite_for_every_temperature():
+    """The convection law is total: an adaptive solver's trial states (the reference mode's
+    LSODA probed T = -5,394 K on the default preset's 1.7 A x 3 s profile, where the film
+    temperature's fractional powers gave NaN and NaN passed its error test) get a finite
+    coefficient — below ambient the ambient one, as dT is clamped there — and above ambient
+    the law is unchanged."""
+    from sma_grip_env.physics.thermal import churchill_chu_h_1
+
+    T = np.concatenate([-np.geomspace(1.0, 1e6, 50), np.linspace(0.0, T_AMB, 50)])
+    h = np.array([churchill_chu_h_1(t, T_AMB, D_WIRE) for t in T])
+    assert np.all(np.isfinite(h)) and np.all(h == churchill_chu_h_1(T_AMB, T_AMB, D_WIRE))
+    assert churchill_chu_h_1(T_AMB + 100.0, T_AMB, D_WIRE) > h[0]
+
+
 def test_radiation_adds_linearised_conductance():
     """G = (h_conv + eps sigma (T^2 + Ta^2)(T + Ta)) A, so the loss is h_conv A (T - Ta) +
     eps sigma A (T^4 - Ta^4) exactly."""

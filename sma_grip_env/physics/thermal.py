@@ -147,7 +147,9 @@ def churchill_chu_h_1(T, T_amb, d):
     within ~2 %). About 50–70 W/m^2K for this wire at 50–150 K above ambient.
     """
     dT = max(T - T_amb, 1e-6)
-    T_film = 0.5 * (T + T_amb)
+    # below ambient (never in a step, which keeps T >= T_amb; a trial state of an adaptive
+    # solver can be anywhere) the law is taken at ambient, as dT is: finite for every T
+    T_film = 0.5 * (max(T, T_amb) + T_amb)
     r = T_film / 300.0
     nu = 1.589e-5 * r**1.75
     k = 0.0263 * r**0.82
