@@ -35,7 +35,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from .integrators import Integrator, ros2_step_w, step_by_method
+from .integrators import Integrator, ros2_step_from_stage, ros2_step_w, step_by_method
 from .params.base import ParameterError
 from .params.presets import ModelParams
 from .physics import finger as fg
@@ -43,7 +43,8 @@ from .physics import kinetics as kn
 from .physics import tendon as td
 from .physics import thermal
 from .physics._jit import entry_point, njit
-from .physics.dynamics import finger_dfdt, finger_jac, finger_rhs, finger_stage_w, finger_w_factor, finger_w_solve
+from .physics.dynamics import finger_dfdt, finger_jac, finger_rhs, finger_stage_w, finger_stage_w_from, \
+    finger_w_factor, finger_w_solve
 from .physics.tendon import ForceK, tendon_1, tendon_force_1, tendon_force_of_excursion_1
 from .scenes import SCENES, Scene, get_scene
 
@@ -151,7 +152,7 @@ with the finger moving fast; nominal runs change xi by < 0.035 per 5 ms and neve
 
 
 @njit
-def finger_step(method, t, y, h, args):
+def finger_step(method, t, y, h, args, tendon=None):
     """One finger step of the integrator ``method`` over the finger ODE (docs/model.md §5.1).
 
     Not inlined: its callers (:func:`step_env_1` at two sites, :func:`_hold_xi_kernel`, the
@@ -161,9 +162,15 @@ def finger_step(method, t, y, h, args):
     (:func:`physics.dynamics.finger_stage_w`: the tendon force, M(q), the stops and the Maxwell
     branches once instead of three times) and solves with W = I - g h J by the finger's block
     elimination to 3x3 (:func:`physics.dynamics.finger_w_factor`, docs/model.md §5.3) instead of
-    a dense 9x9 LU."""
+    a dense 9x9 LU. ``tendon``: :func:`tendon_1` at (t, y) with xi = xi_a (``args[0]``), when the
+    caller has it (the stress shift's, in :func:`step_env_1`): ROS2's first stage then takes it
+    instead of solving for it again (:func:`physics.dynamics.finger_stage_w_from`; the same
+    numbers)."""
     if method == Integrator.ros2:
-        return ros2_step_w(finger_stage_w, finger_w_factor, finger_w_solve, finger_rhs, t, y, h, args)
+        if tendon is None:
+            return ros2_step_w(finger_stage_w, finger_w_factor, finger_w_solve, finger_rhs, t, y, h, args)
+        k1, Jop, ft = finger_stage_w_from(t, y, *args, tendon)
+        return ros2_step_from_stage(k1, Jop, ft, finger_w_factor, finger_w_solve, finger_rhs, t, y, h, args)
     return step_by_method(method, finger_rhs, finger_jac, finger_dfdt, t, y, h, args)
 
 
@@ -177,17 +184,24 @@ def step_env_1(Te, xe, y, i, dt, n_sub, p, th, kin, fm, fo, dynamic, method, cor
     Cv = 0.0
     cM = kin.stress_shift_M_K_per_N[p]
     cA = kin.stress_shift_A_K_per_N[p]
+    shift = cM > 0.0 or cA > 0.0
+    Fr = (0.0, 0.0, 0.0, 0.0)
     for k in range(n_sub):
         # stress shift of the transformation temperatures from the tendon force at the
-        # sub-step's start (docs/model.md §3.2; frozen over the sub-step, like the splitting)
-        F = tendon_1(fg.excursion_1(y[0], y[1] - y[0], y[2] - y[1], fm.r_m), xe, fo)[0] \
-            if (cM > 0.0 or cA > 0.0) else 0.0
+        # sub-step's start (docs/model.md §3.2; frozen over the sub-step, like the splitting);
+        # the same point is ROS2's first stage, which takes it over
+        F = 0.0
+        if shift:
+            Fr = tendon_1(fg.excursion_1(y[0], y[1] - y[0], y[2] - y[1], fm.r_m), xe, fo)
+            F = Fr[0]
         T1, x1, dJ, dC, _ = thermal.substep_1(th, kin, p, Te, xe, i, h, cA * F, cM * F, linear)
         J += dJ
         Cv += dC
         if dynamic:
             m = 1 if abs(x1 - xe) <= XI_SPLIT else int(math.ceil(abs(x1 - xe) / XI_SPLIT))
-            if m == 1:
+            if m == 1 and shift:
+                y = finger_step(method, k * h, y, h, (xe, x1, k * h, h, fm, fo, coriolis, relax), Fr)
+            elif m == 1:
                 y = finger_step(method, k * h, y, h, (xe, x1, k * h, h, fm, fo, coriolis, relax))
             else:  # the wire transformed fast: m finger steps, xi linear across them (docs/model.md §5.1)
                 hs = h / m

@@ -267,3 +267,33 @@ def test_structured_w_solve_is_the_dense_solve(preset):
     assert worst_solve < 1e-15, worst_solve
     assert worst_back < 50 * np.finfo(float).eps, worst_back
     assert worst_step < 1e-12, worst_step
+
+
+@pytest.mark.parametrize("preset", ["default", "thesis"])
+def test_finger_step_with_the_stress_shifts_tendon_is_the_same_step(preset):
+    """``system.finger_step(..., tendon)``: ROS2's first stage takes the tendon force and its
+    slopes that the env step computed for the stress shift at the same point (t = t_a,
+    xi = xi_a) instead of solving for them again — bit for bit the step without it, with the
+    compliant tendon (default) and the rigid one (thesis), xi ramping both ways."""
+    from sma_grip_env import system as S
+    from sma_grip_env.integrators import Integrator
+    from sma_grip_env.params import PRESETS
+    from sma_grip_env.physics import finger as fg
+    from sma_grip_env.physics.finger import scalar_model
+
+    model = S.build_model(PRESETS[preset].params)
+    fm, fo = scalar_model(model.finger), model.force
+    rng = np.random.default_rng(11)
+    for k in range(16):
+        theta = rng.uniform(0.0, 1.2, 3)
+        y = np.concatenate([np.cumsum(theta), rng.uniform(-5, 5, 3), theta - rng.uniform(-0.05, 0.05, 3)])
+        xa, xb = rng.uniform(0, 1, 2)
+        t = 0.005 * k
+        args = (xa, xb, t, 0.005, fm, fo, True, True)
+        Fr = S.tendon_1(fg.excursion_1(y[0], y[1] - y[0], y[2] - y[1], fm.r_m), xa, fo)
+        np.testing.assert_array_equal(S.finger_step(Integrator.ros2, t, y, 0.005, args, Fr),
+                                      S.finger_step(Integrator.ros2, t, y, 0.005, args))
+        # and the step does take it (a force 1 % off moves the step)
+        off = (Fr[0] * 1.01 + 1e-3,) + tuple(Fr[1:])
+        assert not np.array_equal(S.finger_step(Integrator.ros2, t, y, 0.005, args, off),
+                                  S.finger_step(Integrator.ros2, t, y, 0.005, args))

@@ -44,8 +44,14 @@ def _point_1(t, y, xi_a, xi_b, t_a, h, fm, fo, relax):
     (:func:`physics.finger.link_trig_1`, for g(q) and c(q, q')). Computed once per point by
     :func:`finger_stage_1`, once per call by the three functions alone: the same numbers."""
     xi = xi_a + (t - t_a) / h * (xi_b - xi_a)
+    return _point_from(y, td.tendon_1(fg.excursion_1(y[0], y[1] - y[0], y[2] - y[1], fm.r_m), xi, fo), fm, relax)
+
+
+@njit_inline
+def _point_from(y, Fr, fm, relax):
+    """:func:`_point_1` with the tendon force and its slopes ``Fr`` (:func:`physics.tendon.tendon_1`
+    at the point) given."""
     th0, th1, th2 = y[0], y[1] - y[0], y[2] - y[1]
-    Fr = td.tendon_1(fg.excursion_1(th0, th1, th2, fm.r_m), xi, fo)
     tr = fg.link_trig_1(y[0], y[1], y[2])
     M = fg.mass_matrix_trig(tr, fm)
     c0 = c1 = c2 = (0.0, 0.0)
@@ -245,6 +251,16 @@ def finger_stage_w(t, y, xi_a, xi_b, t_a, h, fm, fo, coriolis, relax):
     a dense matrix: the first stage of ROS2 with the finger's own W solve
     (:func:`finger_w_factor`, :func:`finger_w_solve`; docs/model.md §5.3)."""
     pt = _point_1(t, y, xi_a, xi_b, t_a, h, fm, fo, relax)
+    return _rhs_at(y, pt, fm, coriolis, relax), _jac_blocks(pt, fm, relax), _dfdt_at(y, pt, xi_a, xi_b, h, fm)
+
+
+@njit
+def finger_stage_w_from(t, y, xi_a, xi_b, t_a, h, fm, fo, coriolis, relax, Fr):
+    """:func:`finger_stage_w` at the start of the sub-step (t = t_a, xi = xi_a) with the tendon
+    force and its slopes there given: the env step has them already, from the stress shift of
+    that sub-step (:func:`sma_grip_env.system.step_env_1`) — the same numbers, one tendon solve
+    fewer."""
+    pt = _point_from(y, Fr, fm, relax)
     return _rhs_at(y, pt, fm, coriolis, relax), _jac_blocks(pt, fm, relax), _dfdt_at(y, pt, xi_a, xi_b, h, fm)
 
 
