@@ -35,7 +35,8 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from .integrators import Integrator, ros2_step_from_stage, ros2_step_w, step_by_method
+from .integrators import Integrator, ros2_step_from_stage, ros2_step_from_stage_into, ros2_step_w, ros2_step_w_into, \
+    step_by_method
 from .params.base import ParameterError
 from .params.presets import ModelParams
 from .physics import finger as fg
@@ -43,15 +44,15 @@ from .physics import kinetics as kn
 from .physics import tendon as td
 from .physics import thermal
 from .physics._jit import entry_point, njit
-from .physics.dynamics import finger_dfdt, finger_jac, finger_rhs, finger_stage_w, finger_stage_w_from, \
-    finger_w_factor, finger_w_solve
+from .physics.dynamics import finger_dfdt, finger_jac, finger_rhs, finger_rhs_into, finger_stage_w, finger_stage_w_from, \
+    finger_stage_w_from_into, finger_stage_w_into, finger_w_factor, finger_w_solve
 from .physics.tendon import ForceK, tendon_1, tendon_force_1, tendon_force_of_excursion_1
 from .scenes import SCENES, Scene, get_scene
 
 __all__ = [
     "SCENES", "Scene", "get_scene", "State", "ForceK", "Model", "build_model", "with_parameter_sets",
     "tendon_1", "tendon_force_1", "tendon_force_of_excursion_1", "tendon", "tendon_force",
-    "finger_rhs", "finger_jac", "finger_dfdt", "finger_step", "step_env_1", "n_substeps", "step", "step_with_energy",
+    "finger_rhs", "finger_jac", "finger_dfdt", "finger_step", "finger_step_into", "step_env_1", "n_substeps", "step", "step_with_energy",
     "step_with_energy_terms", "equilibrium_theta", "theta_after_holding", "initial_state", "observe",
     "check_finite",
 ]
@@ -175,11 +176,28 @@ def finger_step(method, t, y, h, args, tendon=None):
 
 
 @njit
+def finger_step_into(method, t, y, h, args, work, tendon=None):
+    """:func:`finger_step` in place, y <- y+, with ``work`` a (4, len(y)) scratch array: ROS2
+    then allocates nothing (:func:`sma_grip_env.integrators.ros2_step_w_into`; the same
+    operations in the same order, so the same numbers); the other methods copy their result in."""
+    if method == Integrator.ros2:
+        if tendon is None:
+            ros2_step_w_into(finger_stage_w_into, finger_w_factor, finger_w_solve, finger_rhs_into, t, y, h, args, work)
+        else:
+            Jop = finger_stage_w_from_into(work[0], work[1], t, y, *args, tendon)
+            ros2_step_from_stage_into(Jop, finger_w_factor, finger_w_solve, finger_rhs_into, t, y, h, args, work)
+        return
+    y[:] = step_by_method(method, finger_rhs, finger_jac, finger_dfdt, t, y, h, args)
+
+
+@njit
 def step_env_1(Te, xe, y, i, dt, n_sub, p, th, kin, fm, fo, dynamic, method, coriolis, relax, linear):
     """One env over one control step at current i: returns (T, xi, y, joule, convected) with
-    the finger state y = (q, q', [theta_v]) (a new array), joule = sum_k i^2 R(xi_k) h and
-    the heat convected and radiated by the enthalpy sub-steps (0 on the closed-form path)."""
+    the finger state y = (q, q', [theta_v]) (``y`` itself, advanced in place), joule = sum_k
+    i^2 R(xi_k) h and the heat convected and radiated by the enthalpy sub-steps (0 on the
+    closed-form path). The finger's sub-steps share one scratch array (:func:`finger_step_into`)."""
     h = dt / n_sub
+    work = np.empty((4, y.shape[0]))
     J = 0.0
     Cv = 0.0
     cM = kin.stress_shift_M_K_per_N[p]
@@ -200,15 +218,15 @@ def step_env_1(Te, xe, y, i, dt, n_sub, p, th, kin, fm, fo, dynamic, method, cor
         if dynamic:
             m = 1 if abs(x1 - xe) <= XI_SPLIT else int(math.ceil(abs(x1 - xe) / XI_SPLIT))
             if m == 1 and shift:
-                y = finger_step(method, k * h, y, h, (xe, x1, k * h, h, fm, fo, coriolis, relax), Fr)
+                finger_step_into(method, k * h, y, h, (xe, x1, k * h, h, fm, fo, coriolis, relax), work, Fr)
             elif m == 1:
-                y = finger_step(method, k * h, y, h, (xe, x1, k * h, h, fm, fo, coriolis, relax))
+                finger_step_into(method, k * h, y, h, (xe, x1, k * h, h, fm, fo, coriolis, relax), work)
             else:  # the wire transformed fast: m finger steps, xi linear across them (docs/model.md §5.1)
                 hs = h / m
                 for j in range(m):
                     ta = k * h + j * hs
-                    y = finger_step(method, ta, y, hs, (xe + (x1 - xe) * j / m, xe + (x1 - xe) * (j + 1) / m, ta,
-                                                         hs, fm, fo, coriolis, relax))
+                    finger_step_into(method, ta, y, hs, (xe + (x1 - xe) * j / m, xe + (x1 - xe) * (j + 1) / m, ta,
+                                                         hs, fm, fo, coriolis, relax), work)
         Te = T1
         xe = x1
     if not dynamic:

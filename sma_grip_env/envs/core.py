@@ -119,6 +119,13 @@ def transition(p: Params, Pe: np.ndarray, buf: K.Buffers, parallel: bool = False
     return (K.env_step_parallel if parallel else K.env_step)(p.shared, Pe, buf.X, buf.XI, buf.obs)
 
 
+def transition_single(p: Params, Pe: np.ndarray, buf: K.Buffers) -> tuple:
+    """:func:`transition` of a batch of one, returning its outputs as Python scalars: (status,
+    reward, cost, terminated, truncated, cycle_done, current_A, temperature_C, episode_cost,
+    phase) (:func:`kernel.env_step_single`)."""
+    return K.env_step_single(p.shared, Pe, buf.X, buf.XI, buf.obs)
+
+
 def observe(p: Params, Pe: np.ndarray, buf: K.Buffers, idx) -> np.ndarray:
     """The observation of envs ``idx`` written into ``buf.obs[idx]`` (after a reset; a
     transition writes every env's); returns ``buf.obs``."""

@@ -199,19 +199,21 @@ class SMAGripEnv(core.BufferViews, gym.Env):
             buf.action[0] = action.item()
         else:
             buf.action[0] = K.real_actions(action, 1)[0]
-        status = core.transition(self._core, self._Pe, buf)
+        status, reward, cost, terminated, truncated, cycle_done, current, temperature_C, episode_cost, phase = \
+            core.transition_single(self._core, self._Pe, buf)
         if status:
             if status == K.BAD_ACTION:
                 raise ValueError(f"action must be finite, got {np.asarray(action).tolist()}")
             raise K.non_finite_error()
-        o = buf.out[0].tolist()
-        self.last_current_A = o[tk.O_CURRENT]
-        terminated = o[tk.O_TERMINATED] > 0.5
-        truncated = o[tk.O_TRUNCATED] > 0.5
-        info = tk.step_info(self.book, o, 0, terminated or truncated)
+        self.last_current_A = current
+        info = tk.info_1(cost, episode_cost, current, phase, temperature_C)
+        if cycle_done:
+            info["cycle"] = dict(zip(tk.METRICS, buf.out[0, tk.O_METRICS:].tolist()))
+        if terminated or truncated:
+            info["episode_metrics"] = tk.episode_metrics(self.book, 0)
         if self.render_mode == "human":
             self.render()
-        return buf.obs[0].copy(), o[tk.O_REWARD], terminated, truncated, info
+        return buf.obs[0].copy(), reward, terminated, truncated, info
 
     def render(self):
         if self.render_mode is None:

@@ -124,7 +124,8 @@ def transition_1(x, bi, cur, thr, kinr, fm, fo, tkk, stp, o):
     ny = 9 if relax else 6
     T0 = x[X_T]
     ex_prev = _excursion(x, fm.r_m)
-    T1, xi1, y, joule, _ = S.step_env_1(T0, x[X_XI], x[X_Q:X_Q + ny].copy(), cur, tkk.dt_s, stp.n_substeps, 0, thr,
+    # the finger state advances in place in the row (step_env_1 returns it, or, quasi-static, a new array)
+    T1, xi1, y, joule, _ = S.step_env_1(T0, x[X_XI], x[X_Q:X_Q + ny], cur, tkk.dt_s, stp.n_substeps, 0, thr,
                                         kinr, fm, fo, stp.finger_dynamics, stp.integrator, stp.coriolis, relax,
                                         stp.linear_thermal)
     x[X_T] = T1
@@ -230,6 +231,19 @@ def env_step(P, Pe, X, XI, obs):
         if _env_step_one(e, Pe, X, XI, obs, fm, fo, tkk, stp) != OK:
             status = NON_FINITE
     return status
+
+
+@njit
+def env_step_single(P, Pe, X, XI, obs):
+    """:func:`env_step` of a batch of one that also returns env 0's outputs as scalars:
+    (status, reward, cost, terminated, truncated, cycle_done, current_A, temperature_C,
+    episode_cost, phase) — the single env reads them from the call instead of from the row
+    (one boxed tuple instead of a list and nine lookups in Python)."""
+    status = env_step(P, Pe, X, XI, obs)
+    o = X[0, X_OUT:]
+    return (status, o[tk.O_REWARD], o[tk.O_COST], o[tk.O_TERMINATED] > 0.5, o[tk.O_TRUNCATED] > 0.5,
+            o[tk.O_CYCLE_DONE] > 0.5, o[tk.O_CURRENT], o[tk.O_TEMPERATURE_C], o[tk.O_EPISODE_COST],
+            int(o[tk.O_PHASE]))
 
 
 @njit

@@ -616,19 +616,24 @@ fifth of the single env's Python per step)."""
 
 
 def step_info(book: Book, out_row, i: int, final: bool) -> dict[str, Any]:
-    """The info dict of env ``i`` after a step (the single env's info; the vector env's final_info),
-    from its output row (:data:`OUTPUTS`) as a list of floats."""
-    # numpy scalars (float64 is a Python float subclass) and the phase as its index in PHASE_NAMES:
-    # readers of info keys such as TorchRL's need a dtype, and cannot batch strings
-    f64 = np.float64
-    info: dict[str, Any] = {"cost": f64(out_row[O_COST]), "episode_cost": f64(out_row[O_EPISODE_COST]),
-                            "current_A": f64(out_row[O_CURRENT]), "phase": _PHASE_INDEX[int(out_row[O_PHASE])],
-                            "temperature_C": f64(out_row[O_TEMPERATURE_C])}
+    """The info dict of env ``i`` after a step (the vector env's final_info), from its output row
+    (:data:`OUTPUTS`) as a list of floats."""
+    info = info_1(out_row[O_COST], out_row[O_EPISODE_COST], out_row[O_CURRENT], int(out_row[O_PHASE]),
+                  out_row[O_TEMPERATURE_C])
     if out_row[O_CYCLE_DONE]:
         info["cycle"] = dict(zip(METRICS, out_row[O_METRICS:]))
     if final:
         info["episode_metrics"] = episode_metrics(book, i)
     return info
+
+
+def info_1(cost: float, episode_cost: float, current_A: float, phase: int, temperature_C: float) -> dict[str, Any]:
+    """A step's info keys (the single env's info, each final_info of the vector env):
+    numpy scalars (float64 is a Python float subclass) and the phase as its index in
+    PHASE_NAMES; readers of info keys such as TorchRL's need a dtype, and cannot batch strings."""
+    f64 = np.float64
+    return {"cost": f64(cost), "episode_cost": f64(episode_cost), "current_A": f64(current_A),
+            "phase": _PHASE_INDEX[phase], "temperature_C": f64(temperature_C)}
 
 
 def episode_metrics(book: Book, i: int) -> dict[str, float]:

@@ -130,27 +130,70 @@ def dense_w_solve(F, x):
 
 
 @njit_inline
-def _ros2_from(w_factor, w_solve, Jop, ft, k1, f, t, y, h, args):
-    """ROS2 from its first stage's evaluations at (t, y): the Jacobian ``Jop`` (in whatever
-    form ``w_factor(Jop, g h)`` factors W = I - g h J from; ``w_solve(F, x)`` then overwrites x
-    by W^-1 x), ft = f_t and k1 = f (both overwritten); see :func:`ros2_step`."""
-    n = y.shape[0]
+def _ros2_stage1(w_factor, w_solve, Jop, ft, k1, h):
+    """ROS2's first stage in place: ft <- g h f_t, k1 <- W^-1 (f + g h f_t); returns the factored W."""
+    n = k1.shape[0]
     gh = ROS2_GAMMA * h
     F = w_factor(Jop, gh)
     for i in range(n):
         ft[i] *= gh
         k1[i] += ft[i]
     w_solve(F, k1)
-    ys = np.empty(n)
-    for i in range(n):
+    return F
+
+
+@njit_inline
+def _ros2_point(y, h, k1, ys):
+    """The second stage's point ys = y + h k1."""
+    for i in range(y.shape[0]):
         ys[i] = y[i] + h * k1[i]
-    k2 = f(t + h, ys, *args)
+
+
+@njit_inline
+def _ros2_stage2(F, w_solve, k1, ft, k2, y, h, out):
+    """ROS2's second stage and update from k2 = f(t + h, ys): k2 <- W^-1 (k2 - 2 k1 - g h f_t),
+    out <- y + 3/2 h k1 + 1/2 h k2 (``out`` may be ``y``)."""
+    n = y.shape[0]
     for i in range(n):
         k2[i] = k2[i] - 2.0 * k1[i] - ft[i]
     w_solve(F, k2)
     for i in range(n):
-        ys[i] = y[i] + 1.5 * h * k1[i] + 0.5 * h * k2[i]
+        out[i] = y[i] + 1.5 * h * k1[i] + 0.5 * h * k2[i]
+
+
+@njit_inline
+def _ros2_from(w_factor, w_solve, Jop, ft, k1, f, t, y, h, args):
+    """ROS2 from its first stage's evaluations at (t, y): the Jacobian ``Jop`` (in whatever
+    form ``w_factor(Jop, g h)`` factors W = I - g h J from; ``w_solve(F, x)`` then overwrites x
+    by W^-1 x), ft = f_t and k1 = f (both overwritten); see :func:`ros2_step`."""
+    F = _ros2_stage1(w_factor, w_solve, Jop, ft, k1, h)
+    ys = np.empty(y.shape[0])
+    _ros2_point(y, h, k1, ys)
+    k2 = f(t + h, ys, *args)
+    _ros2_stage2(F, w_solve, k1, ft, k2, y, h, ys)
     return ys
+
+
+@njit_inline
+def ros2_step_w_into(stage_into, w_factor, w_solve, f_into, t, y, h, args, work):
+    """:func:`ros2_step_w` in place and without allocation: y <- y+. ``stage_into(k1, ft, t, y,
+    *args)`` writes f and f_t into its first two arguments and returns the Jacobian in the
+    model's form, ``f_into(out, t, y, *args)`` writes f into ``out``; ``work`` is a (4, n)
+    scratch array (k1, f_t, the stage point, k2). The same operations in the same order as
+    :func:`ros2_step_w`, so the same numbers."""
+    Jop = stage_into(work[0], work[1], t, y, *args)
+    ros2_step_from_stage_into(Jop, w_factor, w_solve, f_into, t, y, h, args, work)
+
+
+@njit_inline
+def ros2_step_from_stage_into(Jop, w_factor, w_solve, f_into, t, y, h, args, work):
+    """:func:`ros2_step_w_into` from its first stage, made by the caller: f and f_t in
+    ``work[0]``, ``work[1]``, the Jacobian ``Jop``."""
+    k1, ft, ys, k2 = work[0], work[1], work[2], work[3]
+    F = _ros2_stage1(w_factor, w_solve, Jop, ft, k1, h)
+    _ros2_point(y, h, k1, ys)
+    f_into(k2, t + h, ys, *args)
+    _ros2_stage2(F, w_solve, k1, ft, k2, y, h, y)
 
 
 @njit_inline

@@ -70,7 +70,15 @@ def _point_from(y, Fr, fm, relax):
 
 @njit_inline
 def _rhs_at(y, pt, fm, coriolis, relax):
-    """dy/dt (see :func:`finger_rhs`) from the shared terms ``pt`` of :func:`_point_1`."""
+    """dy/dt (see :func:`finger_rhs`) from the shared terms ``pt`` of :func:`_point_1`, a fresh array."""
+    out = np.empty(y.shape[0])
+    _rhs_into(out, y, pt, fm, coriolis, relax)
+    return out
+
+
+@njit_inline
+def _rhs_into(out, y, pt, fm, coriolis, relax):
+    """:func:`_rhs_at` written into ``out`` (not ``y``)."""
     th0, th1, th2, Fr, M, c, w, tr = pt
     F = Fr[0]
     q0, q1, q2 = y[0], y[1], y[2]
@@ -100,7 +108,6 @@ def _rhs_at(y, pt, fm, coriolis, relax):
         r1 -= c1
         r2 -= c2
     a0, a1, a2 = _solve3(M, r0, r1, r2)
-    out = np.empty(y.shape[0])
     out[0], out[1], out[2] = v0, v1, v2
     out[3], out[4], out[5] = a0, a1, a2
     if relax:
@@ -112,7 +119,6 @@ def _rhs_at(y, pt, fm, coriolis, relax):
             out[6] = (th0 - y[6]) / fm.relax_time_s
             out[7] = (th1 - y[7]) / fm.relax_time_s
             out[8] = (th2 - y[8]) / fm.relax_time_s
-    return out
 
 
 @njit
@@ -125,6 +131,12 @@ def finger_rhs(t, y, xi_a, xi_b, t_a, h, fm, fo, coriolis, relax):
     :func:`physics.finger.maxwell_rate_1` when the preset sets a flow angle.
     """
     return _rhs_at(y, _point_1(t, y, xi_a, xi_b, t_a, h, fm, fo, relax), fm, coriolis, relax)
+
+
+@njit
+def finger_rhs_into(out, t, y, xi_a, xi_b, t_a, h, fm, fo, coriolis, relax):
+    """:func:`finger_rhs` written into ``out`` (an array other than ``y``): no allocation."""
+    _rhs_into(out, y, _point_1(t, y, xi_a, xi_b, t_a, h, fm, fo, relax), fm, coriolis, relax)
 
 
 @njit_inline
@@ -222,11 +234,18 @@ def finger_jac(t, y, xi_a, xi_b, t_a, h, fm, fo, coriolis, relax):
 @njit_inline
 def _dfdt_at(y, pt, xi_a, xi_b, h, fm):
     """The time derivative of :func:`finger_dfdt` from the shared terms ``pt`` of :func:`_point_1`."""
+    out = np.empty(y.shape[0])
+    _dfdt_into(out, pt, xi_a, xi_b, h, fm)
+    return out
+
+
+@njit_inline
+def _dfdt_into(out, pt, xi_a, xi_b, h, fm):
+    """:func:`_dfdt_at` written into ``out``."""
     Fr, M = pt[3], pt[4]
     dF = Fr[2] * (xi_b - xi_a) / h
-    out = np.zeros(y.shape[0])
+    out[:] = 0.0
     out[3], out[4], out[5] = _solve3(M, (fm.r_m[0] - fm.r_m[1]) * dF, (fm.r_m[1] - fm.r_m[2]) * dF, fm.r_m[2] * dF)
-    return out
 
 
 @njit
@@ -262,6 +281,26 @@ def finger_stage_w_from(t, y, xi_a, xi_b, t_a, h, fm, fo, coriolis, relax, Fr):
     fewer."""
     pt = _point_from(y, Fr, fm, relax)
     return _rhs_at(y, pt, fm, coriolis, relax), _jac_blocks(pt, fm, relax), _dfdt_at(y, pt, xi_a, xi_b, h, fm)
+
+
+@njit
+def finger_stage_w_into(k1, ft, t, y, xi_a, xi_b, t_a, h, fm, fo, coriolis, relax):
+    """:func:`finger_stage_w` with f and f_t written into ``k1`` and ``ft`` (arrays other than
+    ``y``); returns the Jacobian blocks. No allocation: the env step's sub-steps
+    (:func:`sma_grip_env.system.finger_step_into`)."""
+    pt = _point_1(t, y, xi_a, xi_b, t_a, h, fm, fo, relax)
+    _rhs_into(k1, y, pt, fm, coriolis, relax)
+    _dfdt_into(ft, pt, xi_a, xi_b, h, fm)
+    return _jac_blocks(pt, fm, relax)
+
+
+@njit
+def finger_stage_w_from_into(k1, ft, t, y, xi_a, xi_b, t_a, h, fm, fo, coriolis, relax, Fr):
+    """:func:`finger_stage_w_from` with f and f_t written into ``k1`` and ``ft``."""
+    pt = _point_from(y, Fr, fm, relax)
+    _rhs_into(k1, y, pt, fm, coriolis, relax)
+    _dfdt_into(ft, pt, xi_a, xi_b, h, fm)
+    return _jac_blocks(pt, fm, relax)
 
 
 @njit_inline
