@@ -26,6 +26,7 @@ import numpy as np
 
 from .. import system as S
 from ..physics import kinetics as kn
+from ..physics import thermal
 from . import kernel as K
 from . import task as tk
 
@@ -36,11 +37,14 @@ class Params(NamedTuple):
     task: tk.Task              # the nominal task: config, preset, thresholds, model
     shared: np.ndarray         # kernel.SHARED layout (finger, force law, task numbers, step switches)
     nominal_set: np.ndarray    # (kernel.N_ENV_PARAMS, 1): the nominal thermal/kinetics parameter set
+    nominal_initial: S.State   # batch 1: :func:`initial` of the nominal set at its ambient (every nominal reset)
 
 
 def make_params(task: tk.Task) -> Params:
     m = task.model
-    return Params(task=task, shared=K.pack_shared(task), nominal_set=K.pack_env(m.thermal, m.kinetics))
+    nominal = K.pack_env(m.thermal, m.kinetics)
+    p = Params(task=task, shared=K.pack_shared(task), nominal_set=nominal, nominal_initial=None)
+    return p._replace(nominal_initial=initial(p, nominal))
 
 
 class _Drawn:
@@ -77,15 +81,26 @@ def randomized_task(p: Params, sampled: dict[str, float] | None) -> tk.Task:
     return tk.compile_task(p.task.config, pre, limits_from=p.task)
 
 
+_INITIAL_ROWS = ((thermal.ThermalK, "T_amb_K"), (thermal.KineticsK, "As_K"), (thermal.KineticsK, "Af_K"))
+
+
 def initial(p: Params, sets: np.ndarray, T0_K: float | None = None) -> S.State:
     """The initial state of one env per column of ``sets`` (kernel.ENV layout): at rest in
     static equilibrium at ``T0_K`` (default: each set's ambient), xi on the heating curve
     (:func:`system.initial_state` with those parameter sets; the finger and force law are shared)."""
-    th, kin = K.ENV.unpack(sets)
     n = sets.shape[1]
-    T = np.array(np.broadcast_to(th.T_amb_K if T0_K is None else T0_K, (n,)), dtype=float)
-    xi = np.array(kn.cosine_curve(T, kin.As_K, kin.Af_K), dtype=float).reshape(n)
-    theta = S.equilibrium_theta(xi, p.task.model)
+    T_amb, As, Af = (sets[K.ENV.row(block, name)] for block, name in _INITIAL_ROWS)
+    T = np.array(np.broadcast_to(T_amb if T0_K is None else T0_K, (n,)), dtype=float)
+    xi = np.array(kn.cosine_curve(T, As, Af), dtype=float).reshape(n)
+    if p.nominal_initial is None:
+        theta = S.equilibrium_theta(xi, p.task.model)
+    else:  # the equilibrium depends on xi alone (the finger and the force law are shared): solved
+        # once per distinct xi, the nominal one (a draw whose ambient is below As has it) solved already
+        theta = np.empty((n, 3))
+        known = xi == p.nominal_initial.xi[0]
+        theta[known] = p.nominal_initial.theta_v[0]
+        if not known.all():
+            theta[~known] = S.equilibrium_theta(xi[~known], p.task.model)
     q = S.fg.q_from_theta(theta)
     return S.State(T_K=T, xi=xi, q=q, qd=np.zeros_like(q), theta_v=theta.copy())
 
@@ -108,7 +123,8 @@ def reset_envs(p: Params, buf: K.Buffers, Pe: np.ndarray, idx: Sequence[int], rn
         Pe[:, idx] = sets
     elif randomize:
         raise ValueError("reset_envs: a randomized reset writes a per-env parameter matrix, not the nominal set")
-    K.put_envs(buf, idx, initial(p, sets, T0_K))
+    nominal = not randomize and T0_K is None
+    K.put_envs(buf, idx, p.nominal_initial if nominal else initial(p, sets, T0_K))
     observe(p, Pe, buf, idx)
     return sampled
 

@@ -161,6 +161,7 @@ class SMAGripEnv(core.BufferViews, gym.Env):
         self._renderer = None
         self._buf = K.new_buffers(1, self.config.markov_observation)
         self._views = K.views(self._buf)   # State / Book views of the buffers (follow every step)
+        self._obs0 = self._buf.obs[0]      # the observation row (a view; copied into each step's return)
         self._Pe = self._core.nominal_set   # this episode's parameter set (kernel.ENV layout)
 
     @property
@@ -213,7 +214,16 @@ class SMAGripEnv(core.BufferViews, gym.Env):
             info["episode_metrics"] = tk.episode_metrics(self.book, 0)
         if self.render_mode == "human":
             self.render()
-        return buf.obs[0].copy(), reward, terminated, truncated, info
+        return self._obs0.copy(), reward, terminated, truncated, info
+
+    def __getstate__(self):
+        d = super().__getstate__()
+        d["_obs0"] = None   # a view into _buf: rebuilt on unpickling
+        return d
+
+    def __setstate__(self, d):
+        super().__setstate__(d)
+        self._obs0 = self._buf.obs[0]
 
     def render(self):
         if self.render_mode is None:

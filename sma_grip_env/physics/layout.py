@@ -254,6 +254,7 @@ class Columns:
                 self._row[(b, f.name)] = r
                 r += 1
         self.n_rows = r
+        self._kinds = [f.kind for b in blocks for f in self.fields[b]]
 
     def row(self, block: type, name: str) -> int:
         """Row of field ``name`` of ``block`` in the matrix."""
@@ -262,17 +263,15 @@ class Columns:
     def pack(self, *values: tuple) -> np.ndarray:
         """``(n_rows, n_sets)``: one value per block, each with its float fields arrays over
         the sets (modes one member for all sets)."""
-        n = None
+        rows = []  # in row order: block after block, field after field
         for b, v in zip(self.blocks, values):
             for f in self.fields[b]:
-                if f.kind == "float":
-                    n = np.asarray(getattr(v, f.name)).reshape(-1).shape[0]
-                    break
+                x = getattr(v, f.name)
+                rows.append(x if f.kind == "float" else float(x))
+        n = np.size(next(r for r, f in zip(rows, self._kinds) if f == "float"))
         out = np.empty((self.n_rows, n))
-        for b, v in zip(self.blocks, values):
-            for f in self.fields[b]:
-                out[self._row[(b, f.name)]] = np.asarray(getattr(v, f.name), dtype=float).reshape(-1) \
-                    if f.kind == "float" else float(getattr(v, f.name))
+        for r, x in enumerate(rows):
+            out[r] = x
         return out
 
     def unpack(self, Pe: np.ndarray) -> tuple:

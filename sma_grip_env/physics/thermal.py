@@ -90,7 +90,7 @@ def wire_mass_kg(coil, th):
 def thermal_k(coil, th, n: int = 1, latent: bool = True) -> ThermalK:
     """Kernel parameters of n identical wires (``latent`` False: without the latent heat, as
     a scene without it runs)."""
-    full = lambda v: np.full(n, float(v))  # noqa: E731
+    full = lambda v: np.array([float(v)] * n)  # noqa: E731  (np.full costs 2.5x this at n = 1: a randomized reset)
     L_over_A = coil.wire_length_m / coil.cross_section_m2
     return ThermalK(T_amb_K=full(th.T_amb_K), heat_capacity_J_K=full(heat_capacity_J_K(coil, th)),
                     latent_heat_J=full(wire_mass_kg(coil, th) * th.latent_heat_J_kg if latent else 0.0),
@@ -110,7 +110,7 @@ def shear_stress_per_N(coil) -> float:
 def kinetics_k(kin, n: int = 1, coil=None) -> KineticsK:
     """Kernel parameters of n identical wires (``coil`` for the stress shift; without it, none)."""
     tau = 0.0 if coil is None else shear_stress_per_N(coil) * 1e-6
-    return KineticsK(*(np.full(n, float(v)) for v in (kin.As_K, kin.Af_K, kin.Ms_K, kin.Mf_K,
+    return KineticsK(*(np.array([float(v)] * n) for v in (kin.As_K, kin.Af_K, kin.Ms_K, kin.Mf_K,
                                                       kin.stress_shift_M_K_per_MPa * tau,
                                                       kin.stress_shift_A_K_per_MPa * tau)))
 
@@ -138,25 +138,33 @@ def is_linear(th, latent: bool = True) -> bool:
 
 
 # ------------------------------------------------------------------ scalar equations
+# the film properties' power-law fits (churchill_chu_h_1), as logarithms of their products
+_LN_NU_ALPHA = math.log(1.589e-5 * 2.25e-5)     # nu alpha = 1.589e-5 * 2.25e-5 r^3.55
+_LN_0559_PR = math.log(0.559 * 2.25e-5 / 1.589e-5)  # 0.559 / Pr = 0.559 (2.25e-5 / 1.589e-5) r^0.05
+
+
 @njit
 def churchill_chu_h_1(T, T_amb, d):
     """Natural convection from a horizontal cylinder (Churchill & Chu 1975), W/m^2K.
 
     Nu = (0.60 + 0.387 Ra^(1/6) / (1 + (0.559/Pr)^(9/16))^(8/27))^2 with dry-air
     properties at the film temperature (power-law fits to Incropera Table A.4, 280–500 K,
-    within ~2 %). About 50–70 W/m^2K for this wire at 50–150 K above ambient.
+    within ~2 %): nu = 1.589e-5 r^1.75 m^2/s, k = 0.0263 r^0.82 W/mK, alpha = 2.25e-5
+    r^1.80 m^2/s, r = T_film / 300 K. About 50–70 W/m^2K for this wire at 50–150 K above
+    ambient. The powers are taken through one logarithm of r (Pr = nu / alpha and nu alpha
+    are powers of r too) and exponentials: three logarithms and three exponentials instead
+    of six powers, the same law to a few ulp (the env step evaluates it twice per thermal
+    sub-step; six ``pow`` calls were a fifth of the env step).
     """
     dT = max(T - T_amb, 1e-6)
     # below ambient (never in a step, which keeps T >= T_amb; a trial state of an adaptive
     # solver can be anywhere) the law is taken at ambient, as dT is: finite for every T
     T_film = 0.5 * (max(T, T_amb) + T_amb)
-    r = T_film / 300.0
-    nu = 1.589e-5 * r**1.75
-    k = 0.0263 * r**0.82
-    alpha = 2.25e-5 * r**1.80
-    Pr = nu / alpha
-    Ra = G_ACCEL * (1.0 / T_film) * dT * d**3 / (nu * alpha)
-    Nu = (0.60 + 0.387 * Ra ** (1.0 / 6.0) / (1.0 + (0.559 / Pr) ** (9.0 / 16.0)) ** (8.0 / 27.0)) ** 2
+    lr = math.log(T_film / 300.0)
+    k = 0.0263 * math.exp(0.82 * lr)
+    ln_Ra = math.log(G_ACCEL * dT * d ** 3 / T_film) - (_LN_NU_ALPHA + 3.55 * lr)  # Ra = g dT d^3 / (T_film nu alpha)
+    X = math.exp((9.0 / 16.0) * (_LN_0559_PR + 0.05 * lr))                          # (0.559 / Pr)^(9/16)
+    Nu = (0.60 + 0.387 * math.exp(ln_Ra / 6.0 - (8.0 / 27.0) * math.log1p(X))) ** 2
     return Nu * k / d
 
 
