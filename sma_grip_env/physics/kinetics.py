@@ -53,15 +53,32 @@ def cosine_slope_1(T, T_start, T_finish):
 @njit
 def update_xi_1(xi_prev, T, As, Af, Ms, Mf):
     """Hysteretic update xi <- clip(xi_prev, xi_h(T), xi_c(T)) (docs/model.md §3.2)."""
-    return min(max(xi_prev, cosine_curve_1(T, As, Af)), cosine_curve_1(T, Mf, Ms))
+    return update_xi_curves_1(xi_prev, T, As, Af, Ms, Mf)[0]
+
+
+@njit
+def update_xi_curves_1(xi_prev, T, As, Af, Ms, Mf):
+    """:func:`update_xi_1` with the two curves it clips by: (xi, xi_h(T), xi_c(T)) (what
+    :func:`branch_slope_from_1` needs at the same T: a Newton iteration in T evaluates each
+    cosine once)."""
+    xh = cosine_curve_1(T, As, Af)
+    xc = cosine_curve_1(T, Mf, Ms)
+    return min(max(xi_prev, xh), xc), xh, xc
 
 
 @njit
 def branch_slope_1(T, xi_prev, As, Af, Ms, Mf):
     """dxi/dT of the branch in effect at T starting from xi_prev (0 inside the loop)."""
-    if cosine_curve_1(T, As, Af) > xi_prev:
+    return branch_slope_from_1(T, xi_prev, cosine_curve_1(T, As, Af), cosine_curve_1(T, Mf, Ms), As, Af, Ms, Mf)
+
+
+@njit
+def branch_slope_from_1(T, xi_prev, xh, xc, As, Af, Ms, Mf):
+    """:func:`branch_slope_1` from the curves' values at T, xh = xi_h(T) and xc = xi_c(T)
+    (:func:`update_xi_curves_1`)."""
+    if xh > xi_prev:
         return cosine_slope_1(T, As, Af)
-    if cosine_curve_1(T, Mf, Ms) < xi_prev:
+    if xc < xi_prev:
         return cosine_slope_1(T, Mf, Ms)
     return 0.0
 

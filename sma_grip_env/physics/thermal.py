@@ -205,14 +205,15 @@ def _solve_enthalpy_1(E, xi_prev, C, mL, As, Af, Ms, Mf):
     and strictly increasing and xi in [0, 1] brackets the root in [(E - mL)/C, E/C];
     safeguarded Newton (bisection when a step leaves the bracket)."""
     T = (E - mL * xi_prev) / C
-    x = kn.update_xi_1(xi_prev, T, As, Af, Ms, Mf)
+    x, xh, xc = kn.update_xi_curves_1(xi_prev, T, As, Af, Ms, Mf)
     if mL == 0.0 or x == xi_prev:
         return T, x
     a = (E - mL) / C
     b = E / C
     tol = 1e-13 * abs(E)
     for _ in range(100):
-        # x = xi(T) at this T: from before the loop, or from the end of the last pass
+        # x = xi(T) at this T (and the curves xh, xc there): from before the loop, or from the
+        # end of the last pass
         f = C * T + mL * x - E
         if abs(f) <= tol:
             break
@@ -222,11 +223,11 @@ def _solve_enthalpy_1(E, xi_prev, C, mL, As, Af, Ms, Mf):
             b = T
         if b - a < 1e-12:
             break
-        Tn = T - f / (C + mL * kn.branch_slope_1(T, xi_prev, As, Af, Ms, Mf))
+        Tn = T - f / (C + mL * kn.branch_slope_from_1(T, xi_prev, xh, xc, As, Af, Ms, Mf))
         if not (a < Tn < b):
             Tn = 0.5 * (a + b)
         T = Tn
-        x = kn.update_xi_1(xi_prev, T, As, Af, Ms, Mf)
+        x, xh, xc = kn.update_xi_curves_1(xi_prev, T, As, Af, Ms, Mf)
     return T, x
 
 
