@@ -30,8 +30,8 @@ machine's practical peak is measured as numpy's float64 matrix product (OpenBLAS
 n = 1536, one thread: 2 n^3 flops per product, best of 5). The fraction of peak is the
 counted flops per env-step / the kernel's mean time / the dgemm rate.
 
-The transcendental calls are timed too: each kind (cos, sin, cosh, sinh, expm1, ``**`` with a
-fractional exponent) in a compiled loop over 10^6 arguments of the kernel's range
+The transcendental calls are timed too: each kind (cos, sin, cosh, sinh, expm1, exp, log, log1p,
+``**`` with a fractional exponent) in a compiled loop over 10^6 arguments of the kernel's range
 (independent calls: the throughput, a lower bound of their cost in the kernel), and
 ``transcendental_floor_us`` = sum of count x ns per call: the part of an env-step that
 vectorizing the arithmetic cannot shorten while these stay scalar libm calls.
@@ -227,7 +227,9 @@ def _time_transcendentals() -> dict[str, float]:
     angles, small, film = rng.uniform(-1.5, 1.5, 10**6), rng.uniform(-0.5, 0.5, 10**6), rng.uniform(0.9, 1.6, 10**6)
     cases = {"math.cos": (njit(lambda v: math.cos(v)), angles), "math.sin": (njit(lambda v: math.sin(v)), angles),
              "math.cosh": (njit(lambda v: math.cosh(v)), small), "math.sinh": (njit(lambda v: math.sinh(v)), small),
-             "math.expm1": (njit(lambda v: math.expm1(abs(v))), small), "pow (**)": (power, film)}
+             "math.expm1": (njit(lambda v: math.expm1(abs(v))), small), "pow (**)": (power, film),
+             "math.exp": (njit(lambda v: math.exp(v)), small), "math.log": (njit(lambda v: math.log(v)), film),
+             "math.log1p": (njit(lambda v: math.log1p(v)), film)}
     out = {}
     for name, (fn, x) in cases.items():
         run = loop(fn)

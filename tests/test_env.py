@@ -750,3 +750,55 @@ def test_randomized_task_reuses_the_stroke_exactly(preset):
         assert np.array_equal(K.pack_shared(fast), K.pack_shared(base._replace(model=full.model)))
         assert np.array_equal(K.pack_env(fast.model.thermal, fast.model.kinetics),
                               K.pack_env(full.model.thermal, full.model.kinetics))
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_cached_resets_are_the_solved_ones(env_id):
+    """A nominal reset writes the cached initial state (``core.Params.nominal_initial``) and a
+    randomized one reuses its equilibrium when the draw's xi is the nominal one: both equal, bit
+    for bit, the state that ``system.initial_state`` solves from scratch (the nominal model, and
+    the draw's compiled randomized task), and the rows after a step equal ``initial_temperature_C``
+    at ambient (a reset that bypasses the cache)."""
+    from sma_grip_env import system as S
+
+    env = gym.make(env_id)
+    u = env.unwrapped
+    env.reset(seed=0)
+    ref = S.initial_state(u.task.model, (1,))
+    for name in ref._fields:
+        np.testing.assert_array_equal(getattr(u.state, name).reshape(-1), np.asarray(getattr(ref, name)).reshape(-1))
+    a = np.array([0.4], np.float32)
+    out1 = env.step(a)
+    T_amb_C = u.task.preset.params.thermal.T_amb_K - KELVIN_OFFSET
+    env.reset(options={"initial_temperature_C": T_amb_C})
+    out2 = env.step(a)
+    np.testing.assert_array_equal(out1[0], out2[0])
+    assert out1[1] == out2[1]
+    renv = gym.make(env_id, randomization=True)
+    ru = renv.unwrapped
+    for seed in range(4):
+        renv.reset(seed=seed)
+        ref = S.initial_state(ru.task.model, (1,))  # the draw's own compiled model
+        for name in ref._fields:
+            np.testing.assert_array_equal(getattr(ru.state, name).reshape(-1), np.asarray(getattr(ref, name)).reshape(-1))
+
+
+def test_single_env_step_outputs_are_the_kernel_row():
+    """``kernel.env_step_single`` hands the single env its outputs as scalars: the same values
+    the kernel wrote into the output row (reward, flags, cost, current, temperature, phase)."""
+    from sma_grip_env.envs import kernel as K
+    from sma_grip_env.envs import task as tk
+
+    env = gym.make("sma_grip_env:SMAGrip-v0", **FAST)
+    env.reset(seed=0)
+    u = env.unwrapped
+    for k in range(300):
+        obs, r, term, trunc, info = env.step(np.array([1.0 if k < 150 else -1.0], np.float32))
+        o = u._buf.out[0]
+        assert type(r) is float and r == o[tk.O_REWARD]
+        assert (term, trunc) == (bool(o[tk.O_TERMINATED] > 0.5), bool(o[tk.O_TRUNCATED] > 0.5))
+        assert info["cost"] == o[tk.O_COST] and info["episode_cost"] == o[tk.O_EPISODE_COST]
+        assert info["current_A"] == o[tk.O_CURRENT] and info["temperature_C"] == o[tk.O_TEMPERATURE_C]
+        assert info["phase"] == int(o[tk.O_PHASE])
+        np.testing.assert_array_equal(obs, u._buf.obs[0])
+        assert obs is not u._obs0

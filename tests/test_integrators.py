@@ -269,6 +269,26 @@ def test_structured_w_solve_is_the_dense_solve(preset):
     assert worst_step < 1e-12, worst_step
 
 
+def _finger_sub_steps(preset, seed, n):
+    """``n`` random finger states of ``preset`` with their sub-step arguments (xi ramping either
+    way over a 5 ms sub-step) and the tendon force at the sub-step's start: (t, y, args, Fr)."""
+    from sma_grip_env import system as S
+    from sma_grip_env.params import PRESETS
+    from sma_grip_env.physics import finger as fg
+    from sma_grip_env.physics.finger import scalar_model
+
+    model = S.build_model(PRESETS[preset].params)
+    fm, fo = scalar_model(model.finger), model.force
+    rng = np.random.default_rng(seed)
+    for k in range(n):
+        theta = rng.uniform(0.0, 1.2, 3)
+        y = np.concatenate([np.cumsum(theta), rng.uniform(-5, 5, 3), theta - rng.uniform(-0.05, 0.05, 3)])
+        xa, xb = rng.uniform(0, 1, 2)
+        t = 0.005 * k
+        yield t, y, (xa, xb, t, 0.005, fm, fo, True, True), \
+            S.tendon_1(fg.excursion_1(y[0], y[1] - y[0], y[2] - y[1], fm.r_m), xa, fo)
+
+
 @pytest.mark.parametrize("preset", ["default", "thesis"])
 def test_finger_step_with_the_stress_shifts_tendon_is_the_same_step(preset):
     """``system.finger_step(..., tendon)``: ROS2's first stage takes the tendon force and its
@@ -277,23 +297,35 @@ def test_finger_step_with_the_stress_shifts_tendon_is_the_same_step(preset):
     compliant tendon (default) and the rigid one (thesis), xi ramping both ways."""
     from sma_grip_env import system as S
     from sma_grip_env.integrators import Integrator
-    from sma_grip_env.params import PRESETS
-    from sma_grip_env.physics import finger as fg
-    from sma_grip_env.physics.finger import scalar_model
 
-    model = S.build_model(PRESETS[preset].params)
-    fm, fo = scalar_model(model.finger), model.force
-    rng = np.random.default_rng(11)
-    for k in range(16):
-        theta = rng.uniform(0.0, 1.2, 3)
-        y = np.concatenate([np.cumsum(theta), rng.uniform(-5, 5, 3), theta - rng.uniform(-0.05, 0.05, 3)])
-        xa, xb = rng.uniform(0, 1, 2)
-        t = 0.005 * k
-        args = (xa, xb, t, 0.005, fm, fo, True, True)
-        Fr = S.tendon_1(fg.excursion_1(y[0], y[1] - y[0], y[2] - y[1], fm.r_m), xa, fo)
+    for t, y, args, Fr in _finger_sub_steps(preset, 11, 16):
         np.testing.assert_array_equal(S.finger_step(Integrator.ros2, t, y, 0.005, args, Fr),
                                       S.finger_step(Integrator.ros2, t, y, 0.005, args))
         # and the step does take it (a force 1 % off moves the step)
         off = (Fr[0] * 1.01 + 1e-3,) + tuple(Fr[1:])
         assert not np.array_equal(S.finger_step(Integrator.ros2, t, y, 0.005, args, off),
                                   S.finger_step(Integrator.ros2, t, y, 0.005, args))
+
+
+@pytest.mark.parametrize("preset", ["default", "thesis"])
+def test_finger_step_into_is_finger_step(preset):
+    """``system.finger_step_into`` (the env step's in-place, allocation-free sub-step: ROS2 over
+    one scratch array, ``integrators.ros2_step_w_into``) gives ``system.finger_step``'s new
+    state bit for bit, with and without the stress shift's tendon force, for every method,
+    and leaves the scratch array's contents irrelevant (filled with NaN before each step)."""
+    from sma_grip_env import system as S
+    from sma_grip_env.integrators import Integrator
+
+    for t, y, args, Fr in _finger_sub_steps(preset, 13, 12):
+        for method in Integrator:
+            for tendon in ((Fr,) if method == Integrator.ros2 else ()) + (None,):
+                work = np.full((4, y.shape[0]), np.nan)
+                yi = y.copy()
+                if tendon is None:
+                    S.finger_step_into(method, t, yi, 0.005, args, work)
+                    ref = S.finger_step(method, t, y, 0.005, args)
+                else:
+                    S.finger_step_into(method, t, yi, 0.005, args, work, tendon)
+                    ref = S.finger_step(method, t, y, 0.005, args, tendon)
+                np.testing.assert_array_equal(yi, ref)
+                assert not np.array_equal(yi, y)

@@ -172,3 +172,22 @@ def test_compiled_curve_is_eq_4_45_bit_for_bit_inside_and_outside_the_band():
             assert got == want and math.copysign(1.0, got) == math.copysign(1.0, want), (T, start, finish)
             n += s in (0.0, 1.0)
     assert n > 500   # the clipped branch was exercised
+
+
+def test_update_with_curves_and_slope_from_them_are_the_separate_calls():
+    """``update_xi_curves_1`` / ``branch_slope_from_1`` (the enthalpy solve's Newton iteration
+    evaluates each cosine once per temperature) return exactly what ``update_xi_1`` and
+    ``branch_slope_1`` do, on every branch: heating, cooling, inside the loop, outside the bands."""
+    from sma_grip_env.physics import kinetics as kn
+
+    As, Af, Ms, Mf = 340.0, 360.0, 345.0, 325.0
+    n = 0
+    for T in np.linspace(300.0, 400.0, 401):
+        for xi_prev in (0.0, 0.1, 0.5, 0.93, 1.0):
+            x, xh, xc = kn.update_xi_curves_1(xi_prev, T, As, Af, Ms, Mf)
+            assert x == kn.update_xi_1(xi_prev, T, As, Af, Ms, Mf)
+            assert (xh, xc) == (kn.cosine_curve_1(T, As, Af), kn.cosine_curve_1(T, Mf, Ms))
+            s = kn.branch_slope_from_1(T, xi_prev, xh, xc, As, Af, Ms, Mf)
+            assert s == kn.branch_slope_1(T, xi_prev, As, Af, Ms, Mf)
+            n += s != 0.0
+    assert n > 100  # the slopes were not all the trivial zero

@@ -262,3 +262,19 @@ def test_radiation_adds_linearised_conductance():
     expected = h_cc * A * (T - T_AMB) + th.emissivity * 5.670374419e-8 * A * (T**4 - T_AMB**4)
     assert loss == pytest.approx(expected, rel=1e-12)
     assert th.emissivity > 0
+
+
+def test_churchill_chu_log_form_is_the_power_law():
+    """``churchill_chu_h_1`` takes the law's six powers through one logarithm of the film ratio r
+    (docs/model.md §3.1): it equals the law written with the powers themselves (numpy's ``**``,
+    an independent evaluation of the same formula) to a few ulp over the wire's whole range."""
+    from sma_grip_env.physics.thermal import G_ACCEL, churchill_chu_h_1
+
+    T = np.linspace(T_AMB + 1e-3, 2500.0, 4001)
+    Tf = 0.5 * (T + T_AMB)
+    r = Tf / 300.0
+    nu, k, alpha = 1.589e-5 * r**1.75, 0.0263 * r**0.82, 2.25e-5 * r**1.80
+    Ra = G_ACCEL / Tf * (T - T_AMB) * D_WIRE**3 / (nu * alpha)
+    Nu = (0.60 + 0.387 * Ra ** (1 / 6) / (1 + (0.559 / (nu / alpha)) ** (9 / 16)) ** (8 / 27)) ** 2
+    h = np.array([churchill_chu_h_1(t, T_AMB, D_WIRE) for t in T])
+    assert np.max(np.abs(h / (Nu * k / D_WIRE) - 1.0)) < 8 * np.finfo(float).eps

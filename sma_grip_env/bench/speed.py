@@ -1,7 +1,8 @@
 """Env steps per second of SMAGrip beside Gymnasium's CartPole and Pendulum, in one run.
 
-Ratios (ours / peer) are what the targets are stated in: the default scene's single env
->= 0.5x CartPole-v1, the vector env >= 0.2x vectorized CartPole at 1024 envs. Actions are
+Ratios (ours / peer) are what the targets are stated in (issue 16): the default scene's single
+env >= 1.0x CartPole-v1, the vector env at 1024 envs >= 0.1x vectorized CartPole on one core and
+>= 0.2x with both. Actions are
 pre-sampled so that only ``step`` is timed; episodes that end are reset (not timed apart).
 A row of its own times a randomized ``reset()`` against a nominal one (resets per second).
 
@@ -147,7 +148,9 @@ def run(steps: int = 20000, vector_steps: int = 100, scenes=("full", "fast", "qu
         singles.append(("SMAGrip-v0 scene=full, no compliance/contact/stress shift", 1,
                         _Single(gym.make("sma_grip_env:SMAGrip-v0", preset=str(plain)), steps)))
     rows = _paired(cart, "CartPole-v1", singles, rounds)
-    # a randomized reset beside a nominal one (issue 13: at most 2x; rates here are resets/s)
+    # a randomized reset beside a nominal one (rates here are resets/s; the nominal reset writes a
+    # cached initial state, core.Params.nominal_initial — issue 13's "at most 2x" was stated
+    # against a nominal reset that solved its equilibrium, docs/benchmarks.md)
     resets = max(1, steps // 100)
     rows += _paired(_Resets(gym.make("sma_grip_env:SMAGrip-v0"), resets), "SMAGrip-v0 nominal reset (resets/s)",
                     [("SMAGrip-v0 randomized reset (resets/s)", 1,
