@@ -44,7 +44,10 @@ def make_params(task: tk.Task) -> Params:
     m = task.model
     nominal = K.pack_env(m.thermal, m.kinetics)
     p = Params(task=task, shared=K.pack_shared(task), nominal_set=nominal, nominal_initial=None)
-    return p._replace(nominal_initial=initial(p, nominal))
+    state = initial(p, nominal)
+    for a in state:
+        a.setflags(write=False)   # shared by every nominal reset (put_envs copies it into the rows)
+    return p._replace(nominal_initial=state)
 
 
 class _Drawn:

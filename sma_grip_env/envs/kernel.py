@@ -241,9 +241,10 @@ def env_step_single(P, Pe, X, XI, obs):
     (one boxed tuple instead of a list and nine lookups in Python)."""
     status = env_step(P, Pe, X, XI, obs)
     o = X[0, X_OUT:]
+    # (a bad action advanced nothing: its row may hold NaN outputs, so no phase is read from it)
     return (status, o[tk.O_REWARD], o[tk.O_COST], o[tk.O_TERMINATED] > 0.5, o[tk.O_TRUNCATED] > 0.5,
             o[tk.O_CYCLE_DONE] > 0.5, o[tk.O_CURRENT], o[tk.O_TEMPERATURE_C], o[tk.O_EPISODE_COST],
-            int(o[tk.O_PHASE]))
+            int(o[tk.O_PHASE]) if status == OK else -1)
 
 
 @njit
