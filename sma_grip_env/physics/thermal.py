@@ -87,10 +87,16 @@ def wire_mass_kg(coil, th):
     return th.rho_kg_m3 * coil.cross_section_m2 * coil.wire_length_m
 
 
+def _full(n: int, v) -> np.ndarray:
+    """n copies of float(v): from a list for a few sets (np.full costs ~1 µs a call, a randomized
+    reset makes 17 of them), np.full for batches."""
+    return np.array([float(v)] * n) if n <= 8 else np.full(n, float(v))
+
+
 def thermal_k(coil, th, n: int = 1, latent: bool = True) -> ThermalK:
     """Kernel parameters of n identical wires (``latent`` False: without the latent heat, as
     a scene without it runs)."""
-    full = lambda v: np.full(n, float(v))  # noqa: E731
+    full = lambda v: _full(n, v)  # noqa: E731
     L_over_A = coil.wire_length_m / coil.cross_section_m2
     return ThermalK(T_amb_K=full(th.T_amb_K), heat_capacity_J_K=full(heat_capacity_J_K(coil, th)),
                     latent_heat_J=full(wire_mass_kg(coil, th) * th.latent_heat_J_kg if latent else 0.0),
@@ -110,7 +116,7 @@ def shear_stress_per_N(coil) -> float:
 def kinetics_k(kin, n: int = 1, coil=None) -> KineticsK:
     """Kernel parameters of n identical wires (``coil`` for the stress shift; without it, none)."""
     tau = 0.0 if coil is None else shear_stress_per_N(coil) * 1e-6
-    return KineticsK(*(np.full(n, float(v)) for v in (kin.As_K, kin.Af_K, kin.Ms_K, kin.Mf_K,
+    return KineticsK(*(_full(n, v) for v in (kin.As_K, kin.Af_K, kin.Ms_K, kin.Mf_K,
                                                       kin.stress_shift_M_K_per_MPa * tau,
                                                       kin.stress_shift_A_K_per_MPa * tau)))
 
