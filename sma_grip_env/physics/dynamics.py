@@ -335,15 +335,32 @@ def finger_w_factor(blocks, s):
 
 @njit_inline
 def finger_w_solve(F, x):
-    """x <- W^-1 x in place for W factored by :func:`finger_w_factor`."""
+    """x <- W^-1 x in place for W factored by :func:`finger_w_factor` (:func:`finger_w_solve_t` on
+    the array's entries)."""
+    if F[-1]:
+        r = finger_w_solve_t(F, (x[0], x[1], x[2], x[3], x[4], x[5], x[6], x[7], x[8]))
+        for j in range(9):
+            x[j] = r[j]
+    else:
+        r = finger_w_solve_t(F, (x[0], x[1], x[2], x[3], x[4], x[5], 0.0, 0.0, 0.0))
+        for j in range(6):
+            x[j] = r[j]
+
+
+@njit_inline
+def finger_w_solve_t(F, x):
+    """W^-1 x for W factored by :func:`finger_w_factor`, x a 9-tuple (its last three entries
+    unused without relaxation): the solve's equations on values, which a loop over envs keeps
+    in registers (``scripts/bench_lanes_w.py``); :func:`finger_w_solve` is its in-place form."""
     M, Ke, s, d, g, kd, adj, det, relax = F
     bq0, bq1, bq2 = x[0], x[1], x[2]
     bv0, bv1, bv2 = x[3], x[4], x[5]
     r0 = (M[0] * bv0 + M[1] * bv1 + M[2] * bv2) - s * (Ke[0] * bq0 + Ke[1] * bq1 + Ke[2] * bq2)
     r1 = (M[3] * bv0 + M[4] * bv1 + M[5] * bv2) - s * (Ke[3] * bq0 + Ke[4] * bq1 + Ke[5] * bq2)
     r2 = (M[6] * bv0 + M[7] * bv1 + M[8] * bv2) - s * (Ke[6] * bq0 + Ke[7] * bq1 + Ke[8] * bq2)
+    th0, th1, th2 = x[6], x[7], x[8]
     if relax:
-        u0, u1, u2 = kd[0] * x[6], kd[1] * x[7], kd[2] * x[8]
+        u0, u1, u2 = kd[0] * th0, kd[1] * th1, kd[2] * th2
         r0 += s * (u0 - u1)
         r1 += s * (u1 - u2)
         r2 += s * u2
@@ -351,9 +368,8 @@ def finger_w_solve(F, x):
     v1 = (adj[3] * r0 + adj[4] * r1 + adj[5] * r2) / det
     v2 = (adj[6] * r0 + adj[7] * r1 + adj[8] * r2) / det
     q0, q1, q2 = bq0 + s * v0, bq1 + s * v1, bq2 + s * v2
-    x[0], x[1], x[2] = q0, q1, q2
-    x[3], x[4], x[5] = v0, v1, v2
     if relax:
-        x[6] = d[0] * (x[6] + s * g[0] * q0)
-        x[7] = d[1] * (x[7] + s * g[1] * (q1 - q0))
-        x[8] = d[2] * (x[8] + s * g[2] * (q2 - q1))
+        th0 = d[0] * (th0 + s * g[0] * q0)
+        th1 = d[1] * (th1 + s * g[1] * (q1 - q0))
+        th2 = d[2] * (th2 + s * g[2] * (q2 - q1))
+    return q0, q1, q2, v0, v1, v2, th0, th1, th2
