@@ -68,12 +68,12 @@ def _run_script(name, *args):
 def test_flop_count_replays_the_compiled_kernel():
     """scripts/count_flops.py counts on a Python run of the kernel's code: that run must give
     the compiled kernel's state bit for bit, or the count would be of other code; and the
-    count must see the physics (docs/benchmarks.md: ~5,800 flops per env-step, default)."""
+    count must see the physics (docs/benchmarks.md: ~5,300 flops per env-step, default)."""
     out = _run_script("count_flops.py", "--samples", "3", "--envs", "2")
     assert out["python_vs_compiled_max_rel_diff"] == 0.0
     assert 3_000 < out["flops_per_env_step"]["mean"] < 20_000
     fns = out["mean_flops_by_function"]
-    assert fns["physics.dynamics.finger_w_solve"] > 0 and fns["physics.coil.two_state_force_1"] > 0
+    assert fns["physics.dynamics.finger_w_solve_t"] > 0 and fns["physics.coil.two_state_force_1"] > 0
     assert out["mean_transcendental"]["math.cos"] > 0
 
 
