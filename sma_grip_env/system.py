@@ -35,8 +35,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from .integrators import Integrator, ros2_step_from_stage, ros2_step_from_stage_into, ros2_step_w, ros2_step_w_into, \
-    step_by_method
+from .integrators import Integrator, ros2_step_from_stage_into, ros2_step_w_into, step_by_method
 from .params.base import ParameterError
 from .params.presets import ModelParams
 from .physics import finger as fg
@@ -44,8 +43,8 @@ from .physics import kinetics as kn
 from .physics import tendon as td
 from .physics import thermal
 from .physics._jit import entry_point, njit
-from .physics.dynamics import finger_dfdt, finger_jac, finger_rhs, finger_rhs_into, finger_stage_w, finger_stage_w_from, \
-    finger_stage_w_from_into, finger_stage_w_into, finger_w_factor, finger_w_solve
+from .physics.dynamics import finger_dfdt, finger_jac, finger_rhs, finger_rhs_into, finger_stage_w_from_into, \
+    finger_stage_w_into, finger_w_factor, finger_w_solve
 from .physics.tendon import ForceK, tendon_1, tendon_force_1, tendon_force_of_excursion_1
 from .scenes import SCENES, Scene, get_scene
 
@@ -154,32 +153,28 @@ with the finger moving fast; nominal runs change xi by < 0.035 per 5 ms and neve
 
 @njit
 def finger_step(method, t, y, h, args, tendon=None):
-    """One finger step of the integrator ``method`` over the finger ODE (docs/model.md §5.1).
+    """One finger step of the integrator ``method`` over the finger ODE (docs/model.md §5.1):
+    the new state as a fresh array (:func:`finger_step_into` on a copy of ``y``).
 
-    Not inlined: its callers (:func:`step_env_1` at two sites, :func:`_hold_xi_kernel`, the
-    calibration's stage drive and the stability bench's xi-driven finger) share one compiled
-    copy of the four integrators instead of typing them once per call site.
-    ROS2 takes its first stage's right-hand side, Jacobian and f_t from one call
-    (:func:`physics.dynamics.finger_stage_w`: the tendon force, M(q), the stops and the Maxwell
-    branches once instead of three times) and solves with W = I - g h J by the finger's block
-    elimination to 3x3 (:func:`physics.dynamics.finger_w_factor`, docs/model.md §5.3) instead of
-    a dense 9x9 LU. ``tendon``: :func:`tendon_1` at (t, y) with xi = xi_a (``args[0]``), when the
-    caller has it (the stress shift's, in :func:`step_env_1`): ROS2's first stage then takes it
-    instead of solving for it again (:func:`physics.dynamics.finger_stage_w_from`; the same
-    numbers)."""
-    if method == Integrator.ros2:
-        if tendon is None:
-            return ros2_step_w(finger_stage_w, finger_w_factor, finger_w_solve, finger_rhs, t, y, h, args)
-        k1, Jop, ft = finger_stage_w_from(t, y, *args, tendon)
-        return ros2_step_from_stage(k1, Jop, ft, finger_w_factor, finger_w_solve, finger_rhs, t, y, h, args)
-    return step_by_method(method, finger_rhs, finger_jac, finger_dfdt, t, y, h, args)
+    Not inlined: its callers (:func:`_hold_xi_kernel`, the calibration's stage drive and the
+    stability bench's xi-driven finger) share one compiled copy of the four integrators."""
+    out = y.copy()
+    finger_step_into(method, t, out, h, args, np.empty((4, y.shape[0])), tendon)
+    return out
 
 
 @njit
 def finger_step_into(method, t, y, h, args, work, tendon=None):
-    """:func:`finger_step` in place, y <- y+, with ``work`` a (4, len(y)) scratch array: ROS2
-    then allocates nothing (:func:`sma_grip_env.integrators.ros2_step_w_into`; the same
-    operations in the same order, so the same numbers); the other methods copy their result in."""
+    """One finger step in place, y <- y+, with ``work`` a (4, len(y)) scratch array (the env
+    step's sub-steps share one). ROS2 takes its first stage's right-hand side, block Jacobian
+    and f_t from one evaluation of the shared terms (:func:`physics.dynamics.finger_stage_w_into`:
+    the tendon force, M(q), the stops and the Maxwell branches once) and solves W = I - g h J by
+    the finger's block elimination to 3x3 (:func:`physics.dynamics.finger_w_factor`,
+    docs/model.md §5.3), allocating nothing (:func:`sma_grip_env.integrators.ros2_step_w_into`).
+    ``tendon``: :func:`tendon_1` at (t, y) with xi = xi_a (``args[0]``), when the caller has it
+    (the stress shift's, in :func:`step_env_1`): the first stage then takes it instead of solving
+    for it again (:func:`physics.dynamics.finger_stage_w_from_into`; the same numbers). The other
+    methods copy their result in."""
     if method == Integrator.ros2:
         if tendon is None:
             ros2_step_w_into(finger_stage_w_into, finger_w_factor, finger_w_solve, finger_rhs_into, t, y, h, args, work)
@@ -234,7 +229,6 @@ def step_env_1(Te, xe, y, i, dt, n_sub, p, th, kin, fm, fo, dynamic, method, cor
         theta, ok = _equilibrium_status(xe, th0, fm, fo)
         if not ok:
             theta[:] = np.nan  # reported as a non-finite state
-        y = y.copy()
         y[0] = theta[0]
         y[1] = theta[0] + theta[1]
         y[2] = y[1] + theta[2]

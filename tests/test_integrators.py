@@ -291,7 +291,7 @@ def _finger_sub_steps(preset, seed, n):
 
 @pytest.mark.parametrize("preset", ["default", "thesis"])
 def test_finger_step_with_the_stress_shifts_tendon_is_the_same_step(preset):
-    """``system.finger_step(..., tendon)``: ROS2's first stage takes the tendon force and its
+    """``system.finger_step(..., tendon)`` (through ``finger_step_into``): ROS2's first stage takes the tendon force and its
     slopes that the env step computed for the stress shift at the same point (t = t_a,
     xi = xi_a) instead of solving for them again — bit for bit the step without it, with the
     compliant tendon (default) and the rigid one (thesis), xi ramping both ways."""
@@ -308,24 +308,24 @@ def test_finger_step_with_the_stress_shifts_tendon_is_the_same_step(preset):
 
 
 @pytest.mark.parametrize("preset", ["default", "thesis"])
-def test_finger_step_into_is_finger_step(preset):
-    """``system.finger_step_into`` (the env step's in-place, allocation-free sub-step: ROS2 over
-    one scratch array, ``integrators.ros2_step_w_into``) gives ``system.finger_step``'s new
-    state bit for bit, with and without the stress shift's tendon force, for every method,
-    and leaves the scratch array's contents irrelevant (filled with NaN before each step)."""
+def test_finger_step_into_is_the_allocating_ros2_step(preset):
+    """``system.finger_step_into`` (the env step's in-place, allocation-free sub-step:
+    ``integrators.ros2_step_w_into`` over one scratch array, the stage from
+    ``physics.dynamics.finger_stage_w_into``) gives the new state of the allocating
+    ``integrators.ros2_step_w`` over ``finger_stage_w`` / ``finger_rhs`` (fresh arrays at every
+    stage) bit for bit — with and without the stress shift's tendon force handed to the first
+    stage — and the scratch array's contents do not matter (NaN before each step)."""
     from sma_grip_env import system as S
     from sma_grip_env.integrators import Integrator
 
     for t, y, args, Fr in _finger_sub_steps(preset, 13, 12):
-        for method in Integrator:
-            for tendon in ((Fr,) if method == Integrator.ros2 else ()) + (None,):
-                work = np.full((4, y.shape[0]), np.nan)
-                yi = y.copy()
-                if tendon is None:
-                    S.finger_step_into(method, t, yi, 0.005, args, work)
-                    ref = S.finger_step(method, t, y, 0.005, args)
-                else:
-                    S.finger_step_into(method, t, yi, 0.005, args, work, tendon)
-                    ref = S.finger_step(method, t, y, 0.005, args, tendon)
-                np.testing.assert_array_equal(yi, ref)
-                assert not np.array_equal(yi, y)
+        ref = ros2_step_w(finger_stage_w, finger_w_factor, finger_w_solve, finger_rhs, t, y, 0.005, args)
+        for tendon in (Fr, None):
+            work = np.full((4, y.shape[0]), np.nan)
+            yi = y.copy()
+            if tendon is None:
+                S.finger_step_into(Integrator.ros2, t, yi, 0.005, args, work)
+            else:
+                S.finger_step_into(Integrator.ros2, t, yi, 0.005, args, work, tendon)
+            np.testing.assert_array_equal(yi, ref)
+            assert not np.array_equal(yi, y)

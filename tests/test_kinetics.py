@@ -174,20 +174,34 @@ def test_compiled_curve_is_eq_4_45_bit_for_bit_inside_and_outside_the_band():
     assert n > 500   # the clipped branch was exercised
 
 
-def test_update_with_curves_and_slope_from_them_are_the_separate_calls():
+def test_update_with_curves_and_slope_from_them():
     """``update_xi_curves_1`` / ``branch_slope_from_1`` (the enthalpy solve's Newton iteration
-    evaluates each cosine once per temperature) return exactly what ``update_xi_1`` and
-    ``branch_slope_1`` do, on every branch: heating, cooling, inside the loop, outside the bands."""
+    takes the slope from the curves the update computed at the same T) against eq. 4.45 written
+    out here: xi = clip(xi_prev, xi_h(T), xi_c(T)) with xi = (1 - cos(pi s)) / 2 on each band, and
+    the slope of the branch in effect a central difference of that curve (0 inside the loop) —
+    on every branch: heating, cooling, inside the loop, outside the bands."""
     from sma_grip_env.physics import kinetics as kn
 
     As, Af, Ms, Mf = 340.0, 360.0, 345.0, 325.0
+
+    def curve(T, lo, hi):
+        return 0.5 * (1.0 - math.cos(math.pi * min(max((T - lo) / (hi - lo), 0.0), 1.0)))
+
     n = 0
-    for T in np.linspace(300.0, 400.0, 401):
+    for T in np.linspace(300.0, 400.0, 401) + 0.0123:   # off the band edges (kinks)
         for xi_prev in (0.0, 0.1, 0.5, 0.93, 1.0):
             x, xh, xc = kn.update_xi_curves_1(xi_prev, T, As, Af, Ms, Mf)
-            assert x == kn.update_xi_1(xi_prev, T, As, Af, Ms, Mf)
-            assert (xh, xc) == (kn.cosine_curve_1(T, As, Af), kn.cosine_curve_1(T, Mf, Ms))
+            assert xh == pytest.approx(curve(T, As, Af), abs=1e-15)
+            assert xc == pytest.approx(curve(T, Mf, Ms), abs=1e-15)
+            assert x == pytest.approx(min(max(xi_prev, xh), xc), abs=0.0)
+            if xh > xi_prev:
+                ref = (curve(T + 1e-5, As, Af) - curve(T - 1e-5, As, Af)) / 2e-5
+            elif xc < xi_prev:
+                ref = (curve(T + 1e-5, Mf, Ms) - curve(T - 1e-5, Mf, Ms)) / 2e-5
+            else:
+                ref = 0.0
             s = kn.branch_slope_from_1(T, xi_prev, xh, xc, As, Af, Ms, Mf)
+            assert s == pytest.approx(ref, rel=1e-6, abs=1e-9)
             assert s == kn.branch_slope_1(T, xi_prev, As, Af, Ms, Mf)
             n += s != 0.0
     assert n > 100  # the slopes were not all the trivial zero

@@ -124,14 +124,12 @@ def transition_1(x, bi, cur, thr, kinr, fm, fo, tkk, stp, o):
     ny = 9 if relax else 6
     T0 = x[X_T]
     ex_prev = _excursion(x, fm.r_m)
-    # the finger state advances in place in the row (step_env_1 returns it, or, quasi-static, a new array)
+    # the finger state advances in place in the row
     T1, xi1, y, joule, _ = S.step_env_1(T0, x[X_XI], x[X_Q:X_Q + ny], cur, tkk.dt_s, stp.n_substeps, 0, thr,
                                         kinr, fm, fo, stp.finger_dynamics, stp.integrator, stp.coriolis, relax,
                                         stp.linear_thermal)
     x[X_T] = T1
     x[X_XI] = xi1
-    for j in range(ny):
-        x[X_Q + j] = y[j]
     if not relax:
         x[X_THV] = y[0]
         x[X_THV + 1] = y[1] - y[0]

@@ -232,14 +232,6 @@ def ros2_step_w(stage, w_factor, w_solve, f, t, y, h, args):
 
 
 @njit_inline
-def ros2_step_from_stage(k1, Jop, ft, w_factor, w_solve, f, t, y, h, args):
-    """:func:`ros2_step_w` from its first stage's evaluations at (t, y), made by the caller:
-    f (``k1``), the Jacobian in the model's form (``Jop``) and f_t (``ft``), fresh arrays that
-    the step overwrites."""
-    return _ros2_from(w_factor, w_solve, Jop, ft, k1, f, t, y, h, args)
-
-
-@njit_inline
 def implicit_euler_step(f, jac, dfdt, t, y, h, args):
     """Linearly implicit Euler: (I - h J) k = f(t, y) + h f_t; y+ = y + h k."""
     n = y.shape[0]

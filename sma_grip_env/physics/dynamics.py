@@ -274,16 +274,6 @@ def finger_stage_w(t, y, xi_a, xi_b, t_a, h, fm, fo, coriolis, relax):
 
 
 @njit
-def finger_stage_w_from(t, y, xi_a, xi_b, t_a, h, fm, fo, coriolis, relax, Fr):
-    """:func:`finger_stage_w` at the start of the sub-step (t = t_a, xi = xi_a) with the tendon
-    force and its slopes there given: the env step has them already, from the stress shift of
-    that sub-step (:func:`sma_grip_env.system.step_env_1`) — the same numbers, one tendon solve
-    fewer."""
-    pt = _point_from(y, Fr, fm, relax)
-    return _rhs_at(y, pt, fm, coriolis, relax), _jac_blocks(pt, fm, relax), _dfdt_at(y, pt, xi_a, xi_b, h, fm)
-
-
-@njit
 def finger_stage_w_into(k1, ft, t, y, xi_a, xi_b, t_a, h, fm, fo, coriolis, relax):
     """:func:`finger_stage_w` with f and f_t written into ``k1`` and ``ft`` (arrays other than
     ``y``); returns the Jacobian blocks. No allocation: the env step's sub-steps
@@ -296,7 +286,10 @@ def finger_stage_w_into(k1, ft, t, y, xi_a, xi_b, t_a, h, fm, fo, coriolis, rela
 
 @njit
 def finger_stage_w_from_into(k1, ft, t, y, xi_a, xi_b, t_a, h, fm, fo, coriolis, relax, Fr):
-    """:func:`finger_stage_w_from` with f and f_t written into ``k1`` and ``ft``."""
+    """:func:`finger_stage_w_into` at the start of the sub-step (t = t_a, xi = xi_a) with the
+    tendon force and its slopes there given (``Fr``): the env step has them already, from the
+    stress shift of that sub-step (:func:`sma_grip_env.system.step_env_1`) — the same numbers,
+    one tendon solve fewer."""
     pt = _point_from(y, Fr, fm, relax)
     _rhs_into(k1, y, pt, fm, coriolis, relax)
     _dfdt_into(ft, pt, xi_a, xi_b, h, fm)
