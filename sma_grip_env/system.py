@@ -42,7 +42,7 @@ from .physics import finger as fg
 from .physics import kinetics as kn
 from .physics import tendon as td
 from .physics import thermal
-from .physics._jit import entry_point, njit
+from .physics._jit import entry_point, njit, njit_inline
 from .physics.dynamics import finger_dfdt, finger_jac, finger_rhs, finger_rhs_into, finger_stage_w_from_into, \
     finger_stage_w_into, finger_w_factor, finger_w_solve
 from .physics.tendon import ForceK, tendon_1, tendon_force_1, tendon_force_of_excursion_1
@@ -185,6 +185,45 @@ def finger_step_into(method, t, y, h, args, work, tendon=None):
     y[:] = step_by_method(method, finger_rhs, finger_jac, finger_dfdt, t, y, h, args)
 
 
+@njit_inline
+def thermal_substep_1(Te, xe, i, h, y, p, th, kin, fm, fo, linear):
+    """The thermal half of sub-step of :func:`step_env_1`: the stress shift of the transformation
+    temperatures from the tendon force at the sub-step's start (docs/model.md §3.2; frozen over
+    the sub-step, like the splitting), then :func:`physics.thermal.substep_1`. Returns (T, xi,
+    joule, convected, shift, Fr): whether the preset shifts, and then the tendon force and its
+    slopes (:func:`tendon_1`) at (y, xe) — the same point as ROS2's first stage, which takes
+    them over."""
+    cM = kin.stress_shift_M_K_per_N[p]
+    cA = kin.stress_shift_A_K_per_N[p]
+    shift = cM > 0.0 or cA > 0.0
+    Fr = (0.0, 0.0, 0.0, 0.0)
+    F = 0.0
+    if shift:
+        Fr = tendon_1(fg.excursion_1(y[0], y[1] - y[0], y[2] - y[1], fm.r_m), xe, fo)
+        F = Fr[0]
+    T1, x1, dJ, dC, _ = thermal.substep_1(th, kin, p, Te, xe, i, h, cA * F, cM * F, linear)
+    return T1, x1, dJ, dC, shift, Fr
+
+
+@njit_inline
+def finger_substep_1(method, k, h, y, xe, x1, fm, fo, coriolis, relax, work, shift, Fr):
+    """The finger half of sub-step ``k`` of :func:`step_env_1`, y advanced in place with xi
+    going from ``xe`` to ``x1``: one step of ``method`` (taking the tendon force ``Fr`` at its
+    start when ``shift``), or, if xi changes by more than :data:`XI_SPLIT`, m steps with xi
+    linear across them (docs/model.md §5.1)."""
+    m = 1 if abs(x1 - xe) <= XI_SPLIT else int(math.ceil(abs(x1 - xe) / XI_SPLIT))
+    if m == 1 and shift:
+        finger_step_into(method, k * h, y, h, (xe, x1, k * h, h, fm, fo, coriolis, relax), work, Fr)
+    elif m == 1:
+        finger_step_into(method, k * h, y, h, (xe, x1, k * h, h, fm, fo, coriolis, relax), work)
+    else:  # the wire transformed fast: m finger steps, xi linear across them
+        hs = h / m
+        for j in range(m):
+            ta = k * h + j * hs
+            finger_step_into(method, ta, y, hs, (xe + (x1 - xe) * j / m, xe + (x1 - xe) * (j + 1) / m, ta,
+                                                 hs, fm, fo, coriolis, relax), work)
+
+
 @njit
 def step_env_1(Te, xe, y, i, dt, n_sub, p, th, kin, fm, fo, dynamic, method, coriolis, relax, linear):
     """One env over one control step at current i: returns (T, xi, y, joule, convected) with
@@ -195,33 +234,12 @@ def step_env_1(Te, xe, y, i, dt, n_sub, p, th, kin, fm, fo, dynamic, method, cor
     work = np.empty((4, y.shape[0]))
     J = 0.0
     Cv = 0.0
-    cM = kin.stress_shift_M_K_per_N[p]
-    cA = kin.stress_shift_A_K_per_N[p]
-    shift = cM > 0.0 or cA > 0.0
-    Fr = (0.0, 0.0, 0.0, 0.0)
     for k in range(n_sub):
-        # stress shift of the transformation temperatures from the tendon force at the
-        # sub-step's start (docs/model.md §3.2; frozen over the sub-step, like the splitting);
-        # the same point is ROS2's first stage, which takes it over
-        F = 0.0
-        if shift:
-            Fr = tendon_1(fg.excursion_1(y[0], y[1] - y[0], y[2] - y[1], fm.r_m), xe, fo)
-            F = Fr[0]
-        T1, x1, dJ, dC, _ = thermal.substep_1(th, kin, p, Te, xe, i, h, cA * F, cM * F, linear)
+        T1, x1, dJ, dC, shift, Fr = thermal_substep_1(Te, xe, i, h, y, p, th, kin, fm, fo, linear)
         J += dJ
         Cv += dC
         if dynamic:
-            m = 1 if abs(x1 - xe) <= XI_SPLIT else int(math.ceil(abs(x1 - xe) / XI_SPLIT))
-            if m == 1 and shift:
-                finger_step_into(method, k * h, y, h, (xe, x1, k * h, h, fm, fo, coriolis, relax), work, Fr)
-            elif m == 1:
-                finger_step_into(method, k * h, y, h, (xe, x1, k * h, h, fm, fo, coriolis, relax), work)
-            else:  # the wire transformed fast: m finger steps, xi linear across them (docs/model.md §5.1)
-                hs = h / m
-                for j in range(m):
-                    ta = k * h + j * hs
-                    finger_step_into(method, ta, y, hs, (xe + (x1 - xe) * j / m, xe + (x1 - xe) * (j + 1) / m, ta,
-                                                         hs, fm, fo, coriolis, relax), work)
+            finger_substep_1(method, k, h, y, xe, x1, fm, fo, coriolis, relax, work, shift, Fr)
         Te = T1
         xe = x1
     if not dynamic:

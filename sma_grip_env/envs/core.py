@@ -28,6 +28,7 @@ from .. import system as S
 from ..physics import kinetics as kn
 from ..physics import thermal
 from . import kernel as K
+from . import lanes
 from . import task as tk
 
 
@@ -134,7 +135,13 @@ def reset_envs(p: Params, buf: K.Buffers, Pe: np.ndarray, idx: Sequence[int], rn
 
 def transition(p: Params, Pe: np.ndarray, buf: K.Buffers, parallel: bool = False) -> int:
     """Advance every env of the buffers by one env step at the actions in ``buf.action`` (in
-    place); returns the kernel's status (:data:`kernel.OK`, ``BAD_ACTION``, ``NON_FINITE``)."""
+    place); returns the kernel's status (:data:`kernel.OK`, ``BAD_ACTION``, ``NON_FINITE``).
+    Batches of at least :data:`lanes.MIN_ENVS` envs step as lanes (:mod:`sma_grip_env.envs.lanes`,
+    with libmvec's transcendentals where :data:`lanes.VECTOR_MATH`), smaller ones env by env."""
+    if buf.X.shape[0] >= lanes.MIN_ENVS:
+        if parallel:
+            return lanes.env_step_lanes_parallel(p.shared, Pe, buf.X, buf.XI, buf.obs, lanes.VECTOR_MATH)
+        return lanes.env_step_lanes(p.shared, Pe, buf.X, buf.XI, buf.obs, lanes.VECTOR_MATH)
     return (K.env_step_parallel if parallel else K.env_step)(p.shared, Pe, buf.X, buf.XI, buf.obs)
 
 

@@ -32,7 +32,7 @@ from ..integrators import Integrator
 from ..params import KELVIN_OFFSET
 from ..physics import finger as fg
 from ..physics import thermal
-from ..physics._jit import njit, njit_parallel, prange
+from ..physics._jit import njit, njit_inline, njit_parallel, prange
 from ..physics.layout import Columns, Flat
 from . import task as tk
 from .observation import N_OBS, N_OBS_MARKOV, force_1, observe_1, observe_markov_1
@@ -125,15 +125,24 @@ def transition_1(x, bi, cur, thr, kinr, fm, fo, tkk, stp, o):
     T0 = x[X_T]
     ex_prev = _excursion(x, fm.r_m)
     # the finger state advances in place in the row
-    T1, xi1, y, joule, _ = S.step_env_1(T0, x[X_XI], x[X_Q:X_Q + ny], cur, tkk.dt_s, stp.n_substeps, 0, thr,
+    T1, xi1, _, joule, _ = S.step_env_1(T0, x[X_XI], x[X_Q:X_Q + ny], cur, tkk.dt_s, stp.n_substeps, 0, thr,
                                         kinr, fm, fo, stp.finger_dynamics, stp.integrator, stp.coriolis, relax,
                                         stp.linear_thermal)
+    return after_physics_1(x, bi, T0, ex_prev, T1, xi1, joule, fm, fo, tkk, relax, o)
+
+
+@njit_inline
+def after_physics_1(x, bi, T0, ex_prev, T1, xi1, joule, fm, fo, tkk, relax, o):
+    """The end of :func:`transition_1` once the physics advanced the finger state in the row
+    ``x`` to (T1, xi1) from T0 and the excursion ``ex_prev``: the row's T, xi (and theta_v
+    without relaxation), the finiteness check and the bookkeeping; returns ``(finite, ex, F)``.
+    The lane kernel (:mod:`sma_grip_env.envs.lanes`) ends each env's step with it too."""
     x[X_T] = T1
     x[X_XI] = xi1
     if not relax:
-        x[X_THV] = y[0]
-        x[X_THV + 1] = y[1] - y[0]
-        x[X_THV + 2] = y[2] - y[1]
+        x[X_THV] = x[X_Q]
+        x[X_THV + 1] = x[X_Q + 1] - x[X_Q]
+        x[X_THV + 2] = x[X_Q + 2] - x[X_Q + 1]
     finite = True
     for j in range(N_STATE):
         if not math.isfinite(x[j]):
@@ -180,8 +189,7 @@ def _env_step_one(e, Pe, X, XI, obs, fm, fo, tkk, stp):
         reward += o[tk.O_REWARD]
         cost += o[tk.O_COST]
         cycle_done = cycle_done or o[tk.O_CYCLE_DONE] > 0.5
-        terminated = o[tk.O_TERMINATED] > 0.5
-        truncated = not terminated and bi[tk.I_EP_STEPS] * tkk.dt_s >= tkk.max_episode_s - 1e-9
+        terminated, truncated = ends_1(bi, o, tkk)
         if terminated or truncated or status != OK:
             break
         if k < stp.action_repeat - 1 and tkk.reward_shaping_gamma != 1.0:
@@ -192,14 +200,27 @@ def _env_step_one(e, Pe, X, XI, obs, fm, fo, tkk, stp):
         o[tk.O_REWARD] = reward + payback
         o[tk.O_COST] = cost
         o[tk.O_CYCLE_DONE] = 1.0 if cycle_done else 0.0
+    finish_1(x, bi, o, obs[e], truncated, cur_last, T1, xi1, F, fm, tkk, stp)
+    return status
+
+
+@njit_inline
+def ends_1(bi, o, tkk):
+    """(terminated, truncated) after a physics step whose outputs are in ``o``."""
+    terminated = o[tk.O_TERMINATED] > 0.5
+    return terminated, not terminated and bi[tk.I_EP_STEPS] * tkk.dt_s >= tkk.max_episode_s - 1e-9
+
+
+@njit_inline
+def finish_1(x, bi, o, obs, truncated, cur_last, T1, xi1, F, fm, tkk, stp):
+    """The end of an env step: the outputs that only the whole step has, and the observation."""
     o[tk.O_TRUNCATED] = 1.0 if truncated else 0.0
     o[tk.O_CURRENT] = cur_last
     o[tk.O_TEMPERATURE_C] = T1 - KELVIN_OFFSET
     observe_1(T1, xi1, x[X_Q], x[X_Q + 1], x[X_Q + 2], x[X_QD], x[X_QD + 1], x[X_QD + 2], bi[tk.I_PHASE],
-              x[X_BOOK + tk.B_T_PHASE], tkk, fm, F, obs[e])
+              x[X_BOOK + tk.B_T_PHASE], tkk, fm, F, obs)
     if stp.markov_observation:
-        observe_markov_1(x[X_THV], x[X_THV + 1], x[X_THV + 2], bi[tk.I_CYCLE], bi[tk.I_EP_STEPS], tkk, obs[e])
-    return status
+        observe_markov_1(x[X_THV], x[X_THV + 1], x[X_THV + 2], bi[tk.I_CYCLE], bi[tk.I_EP_STEPS], tkk, obs)
 
 
 @njit

@@ -143,6 +143,18 @@ def _ros2_stage1(w_factor, w_solve, Jop, ft, k1, h):
 
 
 @njit_inline
+def _ros2_k2(k2, k1, ft):
+    """The second stage's right-hand side before the solve, one entry: k2 - 2 k1 - g h f_t."""
+    return k2 - 2.0 * k1 - ft
+
+
+@njit_inline
+def _ros2_update(y, h, k1, k2):
+    """The step's result, one entry: y + 3/2 h k1 + 1/2 h k2."""
+    return y + 1.5 * h * k1 + 0.5 * h * k2
+
+
+@njit_inline
 def _ros2_point(y, h, k1, ys):
     """The second stage's point ys = y + h k1."""
     for i in range(y.shape[0]):
@@ -155,10 +167,45 @@ def _ros2_stage2(F, w_solve, k1, ft, k2, y, h, out):
     out <- y + 3/2 h k1 + 1/2 h k2 (``out`` may be ``y``)."""
     n = y.shape[0]
     for i in range(n):
-        k2[i] = k2[i] - 2.0 * k1[i] - ft[i]
+        k2[i] = _ros2_k2(k2[i], k1[i], ft[i])
     w_solve(F, k2)
     for i in range(n):
-        out[i] = y[i] + 1.5 * h * k1[i] + 0.5 * h * k2[i]
+        out[i] = _ros2_update(y[i], h, k1[i], k2[i])
+
+
+# ROS2's stage formulas on 9-tuples: what the lane kernel (sma_grip_env.envs.lanes) runs for
+# each env of a block; entry by entry the operations of _ros2_stage1 / _ros2_point / _ros2_stage2
+@njit_inline
+def ros2_stage1_t(k1, ft, gh):
+    """(g h f_t, f + g h f_t) of :func:`_ros2_stage1` before its solve, on 9-tuples."""
+    g = (ft[0] * gh, ft[1] * gh, ft[2] * gh, ft[3] * gh, ft[4] * gh, ft[5] * gh, ft[6] * gh, ft[7] * gh, ft[8] * gh)
+    return g, (k1[0] + g[0], k1[1] + g[1], k1[2] + g[2], k1[3] + g[3], k1[4] + g[4], k1[5] + g[5], k1[6] + g[6],
+               k1[7] + g[7], k1[8] + g[8])
+
+
+@njit_inline
+def ros2_point_t(y, h, k1):
+    """The second stage's point y + h k1 (:func:`_ros2_point`) on 9-tuples."""
+    return (y[0] + h * k1[0], y[1] + h * k1[1], y[2] + h * k1[2], y[3] + h * k1[3], y[4] + h * k1[4],
+            y[5] + h * k1[5], y[6] + h * k1[6], y[7] + h * k1[7], y[8] + h * k1[8])
+
+
+@njit_inline
+def ros2_k2_t(k2, k1, ft):
+    """:func:`_ros2_k2` on 9-tuples."""
+    return (_ros2_k2(k2[0], k1[0], ft[0]), _ros2_k2(k2[1], k1[1], ft[1]), _ros2_k2(k2[2], k1[2], ft[2]),
+            _ros2_k2(k2[3], k1[3], ft[3]), _ros2_k2(k2[4], k1[4], ft[4]), _ros2_k2(k2[5], k1[5], ft[5]),
+            _ros2_k2(k2[6], k1[6], ft[6]), _ros2_k2(k2[7], k1[7], ft[7]), _ros2_k2(k2[8], k1[8], ft[8]))
+
+
+@njit_inline
+def ros2_update_t(y, h, k1, k2):
+    """:func:`_ros2_update` on 9-tuples."""
+    return (_ros2_update(y[0], h, k1[0], k2[0]), _ros2_update(y[1], h, k1[1], k2[1]),
+            _ros2_update(y[2], h, k1[2], k2[2]), _ros2_update(y[3], h, k1[3], k2[3]),
+            _ros2_update(y[4], h, k1[4], k2[4]), _ros2_update(y[5], h, k1[5], k2[5]),
+            _ros2_update(y[6], h, k1[6], k2[6]), _ros2_update(y[7], h, k1[7], k2[7]),
+            _ros2_update(y[8], h, k1[8], k2[8]))
 
 
 @njit_inline

@@ -52,7 +52,20 @@ def _point_from(y, Fr, fm, relax):
     """:func:`_point_1` with the tendon force and its slopes ``Fr`` (:func:`physics.tendon.tendon_1`
     at the point) given."""
     th0, th1, th2 = y[0], y[1] - y[0], y[2] - y[1]
-    tr = fg.link_trig_1(y[0], y[1], y[2])
+    w0 = w1 = w2 = (0.0, 0.0)
+    if relax and fm.relax_flow_angle_rad > 0.0:
+        w0 = fg.maxwell_rate_1(th0 - y[6], fm.relax_time_s, fm.relax_flow_angle_rad)
+        w1 = fg.maxwell_rate_1(th1 - y[7], fm.relax_time_s, fm.relax_flow_angle_rad)
+        w2 = fg.maxwell_rate_1(th2 - y[8], fm.relax_time_s, fm.relax_flow_angle_rad)
+    return point_terms(th0, th1, th2, Fr, fg.link_trig_1(y[0], y[1], y[2]), (w0, w1, w2), fm)
+
+
+@njit_inline
+def point_terms(th0, th1, th2, Fr, tr, w, fm):
+    """The shared terms of :func:`_point_1` from the joint angles, the tendon force ``Fr``, the
+    links' trigonometry ``tr`` (:func:`physics.finger.link_trig_1`) and the Maxwell branches'
+    rates ``w``: M(q) and the contact stops. The lane kernel (:mod:`sma_grip_env.envs.lanes`)
+    calls it with ``tr`` and ``w`` from transcendentals it computed for a block of envs."""
     M = fg.mass_matrix_trig(tr, fm)
     c0 = c1 = c2 = (0.0, 0.0)
     if fm.contact_stiffness_Nm_per_rad > 0.0:
@@ -60,12 +73,7 @@ def _point_from(y, Fr, fm, relax):
         c0 = fg.contact_torque_1(th0, thc[0], k_c, w_c)
         c1 = fg.contact_torque_1(th1, thc[1], k_c, w_c)
         c2 = fg.contact_torque_1(th2, thc[2], k_c, w_c)
-    w0 = w1 = w2 = (0.0, 0.0)
-    if relax and fm.relax_flow_angle_rad > 0.0:
-        w0 = fg.maxwell_rate_1(th0 - y[6], fm.relax_time_s, fm.relax_flow_angle_rad)
-        w1 = fg.maxwell_rate_1(th1 - y[7], fm.relax_time_s, fm.relax_flow_angle_rad)
-        w2 = fg.maxwell_rate_1(th2 - y[8], fm.relax_time_s, fm.relax_flow_angle_rad)
-    return th0, th1, th2, Fr, M, (c0, c1, c2), (w0, w1, w2), tr
+    return th0, th1, th2, Fr, M, (c0, c1, c2), w, tr
 
 
 @njit_inline
@@ -78,7 +86,23 @@ def _rhs_at(y, pt, fm, coriolis, relax):
 
 @njit_inline
 def _rhs_into(out, y, pt, fm, coriolis, relax):
-    """:func:`_rhs_at` written into ``out`` (not ``y``)."""
+    """:func:`_rhs_at` written into ``out`` (not ``y``): :func:`rhs_t` on the entries of ``y``."""
+    if relax:
+        r = rhs_t((y[0], y[1], y[2], y[3], y[4], y[5], y[6], y[7], y[8]), pt, fm, coriolis, True)
+        for j in range(9):
+            out[j] = r[j]
+    else:
+        r = rhs_t((y[0], y[1], y[2], y[3], y[4], y[5], 0.0, 0.0, 0.0), pt, fm, coriolis, False)
+        for j in range(6):
+            out[j] = r[j]
+
+
+@njit_inline
+def rhs_t(y, pt, fm, coriolis, relax):
+    """dy/dt (see :func:`finger_rhs`) from the shared terms ``pt`` of :func:`_point_1` on values:
+    ``y`` a 9-tuple (its last three entries unused without relaxation), a 9-tuple returned (its
+    last three 0 without relaxation). :func:`_rhs_into` is its in-place form, the lane kernel
+    (:mod:`sma_grip_env.envs.lanes`) calls it across envs."""
     th0, th1, th2, Fr, M, c, w, tr = pt
     F = Fr[0]
     q0, q1, q2 = y[0], y[1], y[2]
@@ -108,17 +132,15 @@ def _rhs_into(out, y, pt, fm, coriolis, relax):
         r1 -= c1
         r2 -= c2
     a0, a1, a2 = _solve3(M, r0, r1, r2)
-    out[0], out[1], out[2] = v0, v1, v2
-    out[3], out[4], out[5] = a0, a1, a2
+    z0 = z1 = z2 = 0.0
     if relax:
         if fm.relax_flow_angle_rad > 0.0:
-            out[6] = w[0][0]
-            out[7] = w[1][0]
-            out[8] = w[2][0]
+            z0, z1, z2 = w[0][0], w[1][0], w[2][0]
         else:
-            out[6] = (th0 - y[6]) / fm.relax_time_s
-            out[7] = (th1 - y[7]) / fm.relax_time_s
-            out[8] = (th2 - y[8]) / fm.relax_time_s
+            z0 = (th0 - y[6]) / fm.relax_time_s
+            z1 = (th1 - y[7]) / fm.relax_time_s
+            z2 = (th2 - y[8]) / fm.relax_time_s
+    return v0, v1, v2, a0, a1, a2, z0, z1, z2
 
 
 @njit
@@ -241,11 +263,17 @@ def _dfdt_at(y, pt, xi_a, xi_b, h, fm):
 
 @njit_inline
 def _dfdt_into(out, pt, xi_a, xi_b, h, fm):
-    """:func:`_dfdt_at` written into ``out``."""
+    """:func:`_dfdt_at` written into ``out`` (:func:`dfdt_t`)."""
+    out[:] = 0.0
+    out[3], out[4], out[5] = dfdt_t(pt, xi_a, xi_b, h, fm)
+
+
+@njit_inline
+def dfdt_t(pt, xi_a, xi_b, h, fm):
+    """The nonzero entries (3, 4, 5: dq''/dt) of :func:`finger_dfdt` from the shared terms ``pt``."""
     Fr, M = pt[3], pt[4]
     dF = Fr[2] * (xi_b - xi_a) / h
-    out[:] = 0.0
-    out[3], out[4], out[5] = _solve3(M, (fm.r_m[0] - fm.r_m[1]) * dF, (fm.r_m[1] - fm.r_m[2]) * dF, fm.r_m[2] * dF)
+    return _solve3(M, (fm.r_m[0] - fm.r_m[1]) * dF, (fm.r_m[1] - fm.r_m[2]) * dF, fm.r_m[2] * dF)
 
 
 @njit

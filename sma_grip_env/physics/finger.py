@@ -190,8 +190,13 @@ def link_trig_1(q0, q1, q2):
     with c_jk = cos(q_j - q_k), s_jk = sin(q_j - q_k). Six libm calls for the nine values that
     M(q), g(q) and c(q, q') take at one point (the differences agree with cos / sin of q_j - q_k
     to ~1e-16 absolute)."""
-    c0, c1, c2 = math.cos(q0), math.cos(q1), math.cos(q2)
-    s0, s1, s2 = math.sin(q0), math.sin(q1), math.sin(q2)
+    return link_trig_from(math.cos(q0), math.cos(q1), math.cos(q2), math.sin(q0), math.sin(q1), math.sin(q2))
+
+
+@njit_inline
+def link_trig_from(c0, c1, c2, s0, s1, s2):
+    """:func:`link_trig_1` from the six libm values (the lane kernel computes them for a block
+    of envs at once, :mod:`sma_grip_env.physics.vecmath`)."""
     return ((c0, c1, c2), (s0, s1, s2),
             (c0 * c1 + s0 * s1, c0 * c2 + s0 * s2, c1 * c2 + s1 * s2),
             (s0 * c1 - c0 * s1, s0 * c2 - c0 * s2, s1 * c2 - c1 * s2))
@@ -290,11 +295,22 @@ def maxwell_rate_1(strain, tau, phi):
     """
     if phi <= 0.0:
         return strain / tau, 1.0 / tau
-    u = min(max(strain / phi, -MAXWELL_FLOW_CAP), MAXWELL_FLOW_CAP)
+    u = maxwell_flow_u(strain, phi)
+    return maxwell_rate_from(u, math.expm1(abs(u)), tau, phi)
+
+
+@njit_inline
+def maxwell_flow_u(strain, phi):
+    """The Eyring dashpot's argument u = strain / phi, capped at +-:data:`MAXWELL_FLOW_CAP`."""
+    return min(max(strain / phi, -MAXWELL_FLOW_CAP), MAXWELL_FLOW_CAP)
+
+
+@njit_inline
+def maxwell_rate_from(u, m, tau, phi):
+    """:func:`maxwell_rate_1` (phi > 0) from u (:func:`maxwell_flow_u`) and m = expm1(|u|)."""
     # sinh and cosh from one expm1 of |u| (no cancellation near u = 0 nor in m + 1): with
     # m = e^|u| - 1, sinh |u| = m (m + 2) / (2 (m + 1)), cosh u = 1 + m^2 / (2 (m + 1)), sinh
     # odd; within a few ulp of libm's
-    m = math.expm1(abs(u))
     r = 0.5 * m / (m + 1.0)
     return phi / tau * math.copysign(r * (m + 2.0), u), (1.0 + r * m) / tau
 

@@ -1,0 +1,341 @@
+"""The vector env's step with the envs as lanes: one pass over the batch per stage.
+
+:func:`sma_grip_env.envs.kernel.env_step` runs each env's step to its end before the next
+env's. Here (:func:`env_step_lanes`) the batch runs in lock-step through each physics
+sub-step, in passes over all envs (docs/model.md §5.1, §5.3; docs/benchmarks.md "Lanes"):
+
+1. per env (scalar, branching): the stress shift's tendon force and the thermal sub-step
+   (:func:`sma_grip_env.system.thermal_substep_1`), which also gives ROS2's first stage its
+   tendon force;
+2. the links' cosines and sines and the Eyring dashpots' ``expm1`` for the whole block
+   (:mod:`sma_grip_env.physics.vecmath`: libmvec, four envs per instruction);
+3. per lane, in structure-of-arrays rows: the shared terms, f, f_t, the Jacobian blocks, the
+   W factor and the first stage (:func:`sma_grip_env.physics.dynamics.rhs_t`,
+   :func:`~sma_grip_env.physics.dynamics.dfdt_t`, ``finger_w_factor``, ``finger_w_solve_t``,
+   :func:`sma_grip_env.integrators.fixed_step.ros2_stage1_t`): the same leaves as the scalar
+   kernel, on values;
+4. per env: the tendon force at the second stage's point; then 2. again there;
+5. per lane: the second stage and the update.
+
+An env whose wire transforms by more than ``XI_SPLIT`` in a sub-step takes the scalar
+kernel's split steps (:func:`sma_grip_env.system.finger_substep_1`) from its saved state.
+The per-env parts are the scalar kernel's functions; the lane parts call the same leaf
+equations in the same order, so with ``vector=False`` (the scalar libm in pass 2) the
+results are the scalar kernel's bit for bit, and with libmvec they differ by its few ulp per
+transcendental (tests/test_lanes.py measures both). Steps the lanes do not cover — another
+integrator, the quasi-static scene, ``action_repeat > 1`` — run the scalar kernel's env step.
+"""
+
+from __future__ import annotations
+
+import llvmlite.binding as _llvm
+import numpy as np
+
+from .. import system as sy
+from ..integrators import Integrator
+from ..integrators.fixed_step import ROS2_GAMMA, ros2_k2_t, ros2_point_t, ros2_stage1_t, ros2_update_t
+from ..physics import dynamics as dyn
+from ..physics import finger as fg
+from ..physics import vecmath as vm
+from ..physics._jit import njit, njit_inline, njit_parallel, prange
+from . import task as tk
+from .kernel import (BAD_ACTION, NON_FINITE, OK, X_ACTION, X_OUT, X_Q, X_T, X_XI, _actions_finite, _env_params,
+                     _env_step_one, _excursion, _shared_params, after_physics_1, ends_1, finish_1)
+
+# A lane loop reads and writes dozens of rows; LLVM's loop vectorizer checks at run time that
+# they do not overlap, and by default gives up beyond 8 such checks ("too many memory checks
+# needed"). Raised for the process (it only lets more loops vectorize; scripts/bench_lanes_w.py).
+_llvm.set_option("", "--runtime-memory-check-threshold=256")
+_llvm.set_option("", "--vectorize-memory-check-threshold=1024")
+
+VECTOR_MATH = vm.AVAILABLE
+"""Whether the vector env's lanes take libmvec's transcendentals (``SMA_GRIP_VECTOR_MATH=0``
+turns them off: the lanes then give the scalar kernel's numbers bit for bit)."""
+
+LANES = 64
+"""Envs per block: the lane loops run over exactly this many (a short block is padded with
+copies of its first env), so every scratch row is at a constant offset in one array and the
+compiler sees that the rows do not overlap (with a run-time block length and 2-D rows LLVM's
+vectorizer needs thousands of overlap checks and gives up)."""
+
+MIN_ENVS = 32
+"""Smallest batch the vector env steps as lanes (a block of fewer envs still computes
+:data:`LANES` lanes; below this the scalar env step is faster)."""
+
+# the block's scratch rows, each LANES long, in one float array (:func:`_scratch`)
+R_Y = 0            # y = (q, q', theta_v) (theta_v 0 without relaxation)
+R_YS = 9           # the second stage's point
+R_K1 = 18          # k1
+R_FT = 27          # g h f_t (its entries 3..5; the others are 0)
+R_W = 30           # the W factor (finger_w_factor): M 9, Ke 9, adj 9, d 3, g 3, kd 3, s, det
+N_FACTOR = 38
+R_FR = R_W + N_FACTOR  # the tendon force and its slopes at the stage's point (tendon_1)
+R_C = R_FR + 4     # cos q_j
+R_S = R_C + 3      # sin q_j
+R_U = R_S + 3      # the Maxwell branches' u
+R_M = R_U + 3      # expm1(|u|)
+R_XA = R_M + 3     # xi at the sub-step's start
+R_XB = R_XA + 1    # xi at its end
+N_ROWS = R_XB + 1
+
+
+@njit_inline
+def lanes_apply(stp):
+    """Whether the lanes cover a step of these switches (ROS2, a dynamic finger, one physics
+    step per env step); else :func:`env_step_lanes` runs the scalar env step."""
+    return stp.integrator == Integrator.ros2 and stp.finger_dynamics and stp.action_repeat == 1
+
+
+@njit_inline
+def _a(r, j):
+    """Index of lane ``j`` of scratch row ``r``."""
+    return r * LANES + j
+
+
+@njit_inline
+def _get9(S, r, j):
+    return (S[_a(r, j)], S[_a(r + 1, j)], S[_a(r + 2, j)], S[_a(r + 3, j)], S[_a(r + 4, j)], S[_a(r + 5, j)],
+            S[_a(r + 6, j)], S[_a(r + 7, j)], S[_a(r + 8, j)])
+
+
+@njit_inline
+def _put9(S, r, j, v):
+    S[_a(r, j)], S[_a(r + 1, j)], S[_a(r + 2, j)], S[_a(r + 3, j)], S[_a(r + 4, j)], S[_a(r + 5, j)], \
+        S[_a(r + 6, j)], S[_a(r + 7, j)], S[_a(r + 8, j)] = v
+
+
+@njit_inline
+def _put_factor(S, j, F):
+    M, Ke, s, d, g, kd, adj, det, _ = F
+    _put9(S, R_W, j, M)
+    _put9(S, R_W + 9, j, Ke)
+    _put9(S, R_W + 18, j, adj)
+    S[_a(R_W + 27, j)], S[_a(R_W + 28, j)], S[_a(R_W + 29, j)] = d
+    S[_a(R_W + 30, j)], S[_a(R_W + 31, j)], S[_a(R_W + 32, j)] = g
+    S[_a(R_W + 33, j)], S[_a(R_W + 34, j)], S[_a(R_W + 35, j)] = kd
+    S[_a(R_W + 36, j)] = s
+    S[_a(R_W + 37, j)] = det
+
+
+@njit_inline
+def _factor(S, j, relax):
+    return (_get9(S, R_W, j), _get9(S, R_W + 9, j), S[_a(R_W + 36, j)],
+            (S[_a(R_W + 27, j)], S[_a(R_W + 28, j)], S[_a(R_W + 29, j)]),
+            (S[_a(R_W + 30, j)], S[_a(R_W + 31, j)], S[_a(R_W + 32, j)]),
+            (S[_a(R_W + 33, j)], S[_a(R_W + 34, j)], S[_a(R_W + 35, j)]), _get9(S, R_W + 18, j),
+            S[_a(R_W + 37, j)], relax)
+
+
+@njit_inline
+def _point_lane(S, r_y, j, fm, eyring):
+    """:func:`sma_grip_env.physics.dynamics._point_from` of lane ``j`` at the point in rows
+    ``r_y``.. from the block's transcendentals there (cos / sin of the link angles, the Maxwell
+    arguments u and expm1(|u|): :func:`_transcendentals`) and the tendon force (row R_FR)."""
+    y = _get9(S, r_y, j)
+    tr = fg.link_trig_from(S[_a(R_C, j)], S[_a(R_C + 1, j)], S[_a(R_C + 2, j)], S[_a(R_S, j)], S[_a(R_S + 1, j)],
+                           S[_a(R_S + 2, j)])
+    u0, u1, u2 = S[_a(R_U, j)], S[_a(R_U + 1, j)], S[_a(R_U + 2, j)]
+    m0, m1, m2 = S[_a(R_M, j)], S[_a(R_M + 1, j)], S[_a(R_M + 2, j)]
+    w0 = w1 = w2 = (0.0, 0.0)
+    if eyring:
+        tau, phi = fm.relax_time_s, fm.relax_flow_angle_rad
+        w0 = fg.maxwell_rate_from(u0, m0, tau, phi)
+        w1 = fg.maxwell_rate_from(u1, m1, tau, phi)
+        w2 = fg.maxwell_rate_from(u2, m2, tau, phi)
+    Fr = (S[_a(R_FR, j)], S[_a(R_FR + 1, j)], S[_a(R_FR + 2, j)], S[_a(R_FR + 3, j)])
+    return y, dyn.point_terms(y[0], y[1] - y[0], y[2] - y[1], Fr, tr, (w0, w1, w2), fm)
+
+
+@njit
+def _transcendentals(S, r_y, fm, eyring, vector):
+    """Pass 2: cos / sin of the link angles (rows r_y..r_y+2) and, with the Eyring dashpots,
+    u and expm1(|u|) of the three Maxwell branches, for every lane."""
+    for r in range(3):
+        vm.cos_sin_into(S[_a(r_y + r, 0):_a(r_y + r + 1, 0)], S[_a(R_C + r, 0):_a(R_C + r + 1, 0)],
+                        S[_a(R_S + r, 0):_a(R_S + r + 1, 0)], vector)
+    if eyring:
+        phi = fm.relax_flow_angle_rad
+        for j0 in range(LANES):
+            j = np.uint64(j0)
+            q0, q1, q2 = S[_a(r_y, j)], S[_a(r_y + 1, j)], S[_a(r_y + 2, j)]
+            S[_a(R_U, j)] = fg.maxwell_flow_u(q0 - S[_a(r_y + 6, j)], phi)
+            S[_a(R_U + 1, j)] = fg.maxwell_flow_u((q1 - q0) - S[_a(r_y + 7, j)], phi)
+            S[_a(R_U + 2, j)] = fg.maxwell_flow_u((q2 - q1) - S[_a(r_y + 8, j)], phi)
+        for r in range(3):
+            vm.expm1_abs_into(S[_a(R_U + r, 0):_a(R_U + r + 1, 0)], S[_a(R_M + r, 0):_a(R_M + r + 1, 0)], vector)
+
+
+@njit
+def _stage1(S, h, gh, fm, coriolis, relax, eyring):
+    """Pass 3: ROS2's first stage of every lane (:func:`sma_grip_env.system.finger_step_into`'s
+    operations on values): k1 = W^-1 (f + g h f_t), g h f_t and the second stage's point."""
+    for j0 in range(LANES):
+        j = np.uint64(j0)
+        y, pt = _point_lane(S, R_Y, j, fm, eyring)
+        f = dyn.rhs_t(y, pt, fm, coriolis, relax)
+        a0, a1, a2 = dyn.dfdt_t(pt, S[_a(R_XA, j)], S[_a(R_XB, j)], h, fm)
+        F = dyn.finger_w_factor(dyn._jac_blocks(pt, fm, relax), gh)
+        ft, k1 = ros2_stage1_t(f, (0.0, 0.0, 0.0, a0, a1, a2, 0.0, 0.0, 0.0), gh)
+        k1 = dyn.finger_w_solve_t(F, k1)
+        _put9(S, R_K1, j, k1)
+        S[_a(R_FT, j)], S[_a(R_FT + 1, j)], S[_a(R_FT + 2, j)] = ft[3], ft[4], ft[5]
+        _put9(S, R_YS, j, ros2_point_t(y, h, k1))
+        _put_factor(S, j, F)
+
+
+@njit
+def _stage2(S, h, fm, coriolis, relax, eyring):
+    """Pass 5: ROS2's second stage and update of every lane, y advanced in its rows."""
+    for j0 in range(LANES):
+        j = np.uint64(j0)
+        ys, pt = _point_lane(S, R_YS, j, fm, eyring)
+        k1 = _get9(S, R_K1, j)
+        # g h f_t is 0 outside the accelerations (0 * g h, as the scalar stage computes it)
+        k2 = ros2_k2_t(dyn.rhs_t(ys, pt, fm, coriolis, relax), k1,
+                       (0.0, 0.0, 0.0, S[_a(R_FT, j)], S[_a(R_FT + 1, j)], S[_a(R_FT + 2, j)], 0.0, 0.0, 0.0))
+        k2 = dyn.finger_w_solve_t(_factor(S, j, relax), k2)
+        _put9(S, R_Y, j, ros2_update_t(_get9(S, R_Y, j), h, k1, k2))
+
+
+@njit
+def _lanes(lo, hi, Pe, X, XI, obs, fm, fo, tkk, stp, vector):
+    """Envs ``lo``..``hi - 1`` (at most :data:`LANES`) of :func:`env_step_lanes` (lanes_apply(stp)
+    holds); lanes past ``hi - lo`` compute copies of the first env and are discarded."""
+    n = hi - lo
+    relax = stp.relaxation
+    ny = 9 if relax else 6
+    eyring = relax and fm.relax_flow_angle_rad > 0.0
+    h = tkk.dt_s / stp.n_substeps
+    gh = ROS2_GAMMA * h
+    per_env = Pe.shape[1] > 1
+    S = np.zeros(N_ROWS * LANES)
+    SAVE = np.empty((n, 9))
+    T = np.empty(n)
+    T0 = np.empty(n)
+    EX0 = np.empty(n)
+    CUR = np.empty(n)
+    J = np.zeros(n)
+    split = np.zeros(n, dtype=np.bool_)
+    ysplit = np.empty(ny)
+    work = np.empty((4, ny))
+    for j in range(LANES):
+        x = X[lo + (j if j < n else 0)]
+        for r in range(ny):
+            S[_a(R_Y + r, j)] = x[X_Q + r]
+        S[_a(R_XA, j)] = x[X_XI]
+    for j in range(n):
+        x = X[lo + j]
+        T[j] = x[X_T]
+        T0[j] = x[X_T]
+        EX0[j] = _excursion(x, fm.r_m)
+        cur = tk.current_1(x[X_ACTION], tkk)
+        CUR[j] = 0.0 if stp.release_interlock and not tk.grip_command_1(XI[lo + j, tk.I_PHASE]) else cur
+    for k in range(stp.n_substeps):
+        # 1. per env: the stress shift's tendon force (ROS2's first stage's), the thermal sub-step
+        any_split = False
+        for j in range(LANES):
+            xa = S[_a(R_XA, j)]
+            y0, y1, y2 = S[_a(R_Y, j)], S[_a(R_Y + 1, j)], S[_a(R_Y + 2, j)]
+            if j < n:
+                thr, kinr = _env_params(Pe, lo + j if per_env else 0)
+                T1, x1, dJ, _, shift, Fr = sy.thermal_substep_1(T[j], xa, CUR[j], h, (y0, y1, y2), 0, thr, kinr,
+                                                               fm, fo, stp.linear_thermal)
+                J[j] += dJ
+                T[j] = T1
+                split[j] = not (abs(x1 - xa) <= sy.XI_SPLIT)
+                if split[j]:
+                    any_split = True
+                    for r in range(9):
+                        SAVE[j, r] = S[_a(R_Y + r, j)]
+            else:
+                x1 = xa
+                shift = False
+                Fr = (0.0, 0.0, 0.0, 0.0)
+            if not shift:
+                Fr = sy.tendon_1(fg.excursion_1(y0, y1 - y0, y2 - y1, fm.r_m), xa, fo)
+            S[_a(R_FR, j)], S[_a(R_FR + 1, j)], S[_a(R_FR + 2, j)], S[_a(R_FR + 3, j)] = Fr
+            S[_a(R_XB, j)] = x1
+        # 2.-3. ROS2's first stage
+        _transcendentals(S, R_Y, fm, eyring, vector)
+        _stage1(S, h, gh, fm, stp.coriolis, relax, eyring)
+        # 4. the tendon force at the second stage's point (t + h: xi as finger_rhs_into computes it)
+        t, ta = k * h, k * h
+        for j in range(LANES):
+            xa, xb = S[_a(R_XA, j)], S[_a(R_XB, j)]
+            xi2 = xa + ((t + h) - ta) / h * (xb - xa)
+            q0, q1, q2 = S[_a(R_YS, j)], S[_a(R_YS + 1, j)], S[_a(R_YS + 2, j)]
+            S[_a(R_FR, j)], S[_a(R_FR + 1, j)], S[_a(R_FR + 2, j)], S[_a(R_FR + 3, j)] = sy.tendon_1(
+                fg.excursion_1(q0, q1 - q0, q2 - q1, fm.r_m), xi2, fo)
+        _transcendentals(S, R_YS, fm, eyring, vector)
+        # 5. the second stage and update
+        _stage2(S, h, fm, stp.coriolis, relax, eyring)
+        if any_split:  # the scalar kernel's split steps, from the saved state
+            for j in range(n):
+                if split[j]:
+                    for r in range(ny):
+                        ysplit[r] = SAVE[j, r]
+                    sy.finger_substep_1(stp.integrator, k, h, ysplit, S[_a(R_XA, j)], S[_a(R_XB, j)], fm, fo,
+                                       stp.coriolis, relax, work, False, (0.0, 0.0, 0.0, 0.0))
+                    for r in range(ny):
+                        S[_a(R_Y + r, j)] = ysplit[r]
+        for j in range(LANES):
+            S[_a(R_XA, j)] = S[_a(R_XB, j)]
+    status = OK
+    for j in range(n):
+        e = lo + j
+        x = X[e]
+        bi = XI[e]
+        o = x[X_OUT:]
+        for r in range(ny):
+            x[X_Q + r] = S[_a(R_Y + r, j)]
+        finite, _, F = after_physics_1(x, bi, T0[j], EX0[j], T[j], S[_a(R_XA, j)], J[j], fm, fo, tkk, relax, o)
+        if not finite:
+            status = NON_FINITE
+        _, truncated = ends_1(bi, o, tkk)
+        finish_1(x, bi, o, obs[e], truncated, CUR[j], x[X_T], x[X_XI], F, fm, tkk, stp)
+    return status
+
+
+@njit
+def _block(P, Pe, X, XI, obs, lo, hi, vector):
+    """Envs lo..hi-1 of the batch: the lanes, or the scalar env step where they do not apply."""
+    fm, fo, tkk, stp = _shared_params(P)
+    if lanes_apply(stp):
+        return _lanes(lo, hi, Pe, X, XI, obs, fm, fo, tkk, stp, vector)
+    status = OK
+    for e in range(lo, hi):
+        if _env_step_one(e, Pe, X, XI, obs, fm, fo, tkk, stp) != OK:
+            status = NON_FINITE
+    return status
+
+
+@njit
+def env_step_lanes(P, Pe, X, XI, obs, vector):
+    """:func:`sma_grip_env.envs.kernel.env_step` with the envs as lanes (the module docstring),
+    in blocks of :data:`LANES` envs: the same arguments and status codes; ``vector`` takes
+    libmvec's transcendentals (where :data:`~sma_grip_env.physics.vecmath.AVAILABLE`)."""
+    block = LANES
+    if not _actions_finite(X):
+        return BAD_ACTION
+    B = X.shape[0]
+    status = OK
+    for lo in range(0, B, block):
+        if _block(P, Pe, X, XI, obs, lo, min(lo + block, B), vector) != OK:
+            status = NON_FINITE
+    return status
+
+
+@njit_parallel
+def env_step_lanes_parallel(P, Pe, X, XI, obs, vector):
+    """:func:`env_step_lanes` with its blocks spread over numba's threads (independent envs:
+    the same results)."""
+    block = LANES
+    if not _actions_finite(X):
+        return BAD_ACTION
+    B = X.shape[0]
+    n_blocks = (B + block - 1) // block
+    n_bad = 0
+    for b in prange(n_blocks):
+        if _block(P, Pe, X, XI, obs, b * block, min((b + 1) * block, B), vector) != OK:
+            n_bad += 1
+    return NON_FINITE if n_bad > 0 else OK

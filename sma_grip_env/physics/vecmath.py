@@ -1,0 +1,135 @@
+"""Packed (SIMD) transcendentals over arrays: glibc's vector math library, libmvec.
+
+The lane kernel (:mod:`sma_grip_env.envs.lanes`) evaluates the finger's cosines, sines and
+exponentials for a whole block of envs at once. numba calls a scalar libm function per value
+(~10 ns each); LLVM vectorizes such calls only through a vector library, and PyPI's llvmlite
+exposes none. glibc ships one: libmvec (since 2.22; ``expm1`` since 2.35), whose AVX2 variants
+(``_ZGVdN4v_cos`` and so on, the x86-64 vector function ABI) take and return four doubles in
+one ``ymm`` register. The numba intrinsics here call them directly; each array function runs
+over its arrays four values at a time and takes the scalar libm function for the tail.
+
+Accuracy: libmvec's functions are within 4 ulp of the correctly rounded result (glibc's
+manual, "Errors in Math Functions"; measured here: cos <= 2 ulp, sin <= 3, exp <= 2, expm1
+and log <= 1 against numpy's), so they agree with the scalar libm to a few ulp but not bit for
+bit: a kernel that uses them is within ~1e-14 of the scalar kernel, not identical to it. Every
+function takes ``vector``: False computes the same thing with the scalar libm (bit for bit the
+scalar kernel's values), which is also what runs where libmvec's AVX2 variants are missing.
+
+:data:`AVAILABLE` says whether they are: x86-64 with AVX2, libmvec found, and the environment
+variable ``SMA_GRIP_VECTOR_MATH`` not ``0``.
+"""
+
+from __future__ import annotations
+
+import ctypes.util
+import math
+import os
+import platform
+
+import numpy as np
+from llvmlite import ir
+from numba import types
+from numba.core import cgutils
+from numba.extending import intrinsic
+
+from ._jit import njit
+
+
+def _available() -> bool:
+    if os.environ.get("SMA_GRIP_VECTOR_MATH", "1") == "0":
+        return False
+    if platform.machine().lower() not in ("x86_64", "amd64") or platform.system() != "Linux":
+        return False
+    import llvmlite.binding as llvm
+
+    if not llvm.get_host_cpu_features().get("avx2", False):
+        return False
+    lib = ctypes.util.find_library("mvec")
+    if lib is None:
+        return False
+    try:
+        lib_handle = ctypes.CDLL(lib)
+        for name in ("cos", "sin", "expm1"):
+            getattr(lib_handle, f"_ZGVdN4v_{name}")
+        llvm.load_library_permanently(lib)
+    except (OSError, AttributeError, RuntimeError):
+        return False
+    return True
+
+
+AVAILABLE = _available()
+"""libmvec's AVX2 functions can be called (else every ``vector=True`` runs the scalar libm)."""
+
+
+def _packed4(name: str):
+    """A numba intrinsic (a, b, c, d) -> 4-tuple calling libmvec's ``_ZGVdN4v_<name>`` once."""
+
+    @intrinsic
+    def packed(typingctx, a, b, c, d):
+        sig = types.UniTuple(types.float64, 4)(types.float64, types.float64, types.float64, types.float64)
+
+        def codegen(context, builder, signature, args):
+            vt = ir.VectorType(ir.DoubleType(), 4)
+            fn = cgutils.get_or_insert_function(builder.module, ir.FunctionType(vt, [vt]), f"_ZGVdN4v_{name}")
+            v = ir.Constant(vt, ir.Undefined)
+            for k, x in enumerate(args):
+                v = builder.insert_element(v, x, ir.Constant(ir.IntType(32), k))
+            r = builder.call(fn, [v])
+            return context.make_tuple(builder, signature.return_type,
+                                      [builder.extract_element(r, ir.Constant(ir.IntType(32), k)) for k in range(4)])
+
+        return sig, codegen
+
+    return packed
+
+
+if AVAILABLE:
+    _cos4, _sin4, _expm1_4 = _packed4("cos"), _packed4("sin"), _packed4("expm1")
+else:  # never called (vector is ANDed with AVAILABLE below); the scalar forms keep the code typable
+    @njit
+    def _cos4(a, b, c, d):
+        return math.cos(a), math.cos(b), math.cos(c), math.cos(d)
+
+    @njit
+    def _sin4(a, b, c, d):
+        return math.sin(a), math.sin(b), math.sin(c), math.sin(d)
+
+    @njit
+    def _expm1_4(a, b, c, d):
+        return math.expm1(a), math.expm1(b), math.expm1(c), math.expm1(d)
+
+_VECTOR = AVAILABLE
+
+
+@njit
+def cos_sin_into(x, c, s, vector):
+    """c[i] = cos x[i], s[i] = sin x[i] for 1-D arrays of one length (``vector``: libmvec four
+    at a time where :data:`AVAILABLE`, else the scalar libm)."""
+    n = x.shape[0]
+    i0 = 0
+    if vector and _VECTOR:
+        n4 = n - n % 4
+        for j in range(0, n4, 4):
+            i = np.uint64(j)
+            c[i], c[i + 1], c[i + 2], c[i + 3] = _cos4(x[i], x[i + 1], x[i + 2], x[i + 3])
+            s[i], s[i + 1], s[i + 2], s[i + 3] = _sin4(x[i], x[i + 1], x[i + 2], x[i + 3])
+        i0 = n4
+    for i in range(i0, n):
+        c[i] = math.cos(x[i])
+        s[i] = math.sin(x[i])
+
+
+@njit
+def expm1_abs_into(x, out, vector):
+    """out[i] = expm1(|x[i]|) for 1-D arrays of one length (``vector`` as in :func:`cos_sin_into`)."""
+    n = x.shape[0]
+    i0 = 0
+    if vector and _VECTOR:
+        n4 = n - n % 4
+        for j in range(0, n4, 4):
+            i = np.uint64(j)
+            out[i], out[i + 1], out[i + 2], out[i + 3] = _expm1_4(abs(x[i]), abs(x[i + 1]), abs(x[i + 2]),
+                                                                  abs(x[i + 3]))
+        i0 = n4
+    for i in range(i0, n):
+        out[i] = math.expm1(abs(x[i]))
