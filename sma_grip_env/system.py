@@ -193,6 +193,16 @@ def thermal_substep_1(Te, xe, i, h, y, p, th, kin, fm, fo, linear):
     joule, convected, shift, Fr): whether the preset shifts, and then the tendon force and its
     slopes (:func:`tendon_1`) at (y, xe) — the same point as ROS2's first stage, which takes
     them over."""
+    shift, Fr, sA, sM = stress_shift_1(y, xe, p, kin, fm, fo)
+    T1, x1, dJ, dC, _ = thermal.substep_1(th, kin, p, Te, xe, i, h, sA, sM, linear)
+    return T1, x1, dJ, dC, shift, Fr
+
+
+@njit_inline
+def stress_shift_1(y, xe, p, kin, fm, fo):
+    """The stress shift of :func:`thermal_substep_1`: (shift, Fr, sA, sM), whether the preset
+    shifts, the tendon force and slopes at (y, xe) then (zeros if not), and the shifts (K) of
+    As, Af and of Ms, Mf."""
     cM = kin.stress_shift_M_K_per_N[p]
     cA = kin.stress_shift_A_K_per_N[p]
     shift = cM > 0.0 or cA > 0.0
@@ -201,8 +211,7 @@ def thermal_substep_1(Te, xe, i, h, y, p, th, kin, fm, fo, linear):
     if shift:
         Fr = tendon_1(fg.excursion_1(y[0], y[1] - y[0], y[2] - y[1], fm.r_m), xe, fo)
         F = Fr[0]
-    T1, x1, dJ, dC, _ = thermal.substep_1(th, kin, p, Te, xe, i, h, cA * F, cM * F, linear)
-    return T1, x1, dJ, dC, shift, Fr
+    return shift, Fr, cA * F, cM * F
 
 
 @njit_inline

@@ -36,6 +36,7 @@ from ..integrators import Integrator
 from ..integrators.fixed_step import ROS2_GAMMA, ros2_k2_t, ros2_point_t, ros2_stage1_t, ros2_update_t
 from ..physics import dynamics as dyn
 from ..physics import finger as fg
+from ..physics import thermal
 from ..physics import vecmath as vm
 from ..physics._jit import njit, njit_inline, njit_parallel, prange
 from . import task as tk
@@ -76,7 +77,17 @@ R_U = R_S + 3      # the Maxwell branches' u
 R_M = R_U + 3      # expm1(|u|)
 R_XA = R_M + 3     # xi at the sub-step's start
 R_XB = R_XA + 1    # xi at its end
-N_ROWS = R_XB + 1
+# Churchill-Chu's pieces (physics.thermal.churchill_chu_*_1): the logs' arguments, the logs,
+# the exponentials' arguments and values, the coefficient, the wire's diameter
+R_CA = R_XB + 1
+R_CB = R_CA + 1
+R_LR = R_CB + 1
+R_LG = R_LR + 1
+R_EK = R_LG + 1
+R_EX = R_EK + 1
+R_H = R_EX + 1
+R_D = R_H + 1
+N_ROWS = R_D + 1
 
 
 @njit_inline
@@ -165,6 +176,33 @@ def _transcendentals(S, r_y, fm, eyring, vector):
             vm.expm1_abs_into(S[_a(R_U + r, 0):_a(R_U + r + 1, 0)], S[_a(R_M + r, 0):_a(R_M + r + 1, 0)], vector)
 
 
+@njit_inline
+def _row(S, r):
+    return S[_a(r, 0):_a(r + 1, 0)]
+
+
+@njit
+def _churchill_chu(S, vector):
+    """h of :func:`sma_grip_env.physics.thermal.churchill_chu_h_1` for every lane (row R_H) from
+    the arguments of its logarithms (rows R_CA, R_CB) and the diameter (R_D): its pieces, the
+    transcendentals between them over the block (libmvec with ``vector``)."""
+    vm.log_into(_row(S, R_CA), _row(S, R_LR), vector)
+    vm.log_into(_row(S, R_CB), _row(S, R_LG), vector)
+    for j0 in range(LANES):
+        j = np.uint64(j0)
+        S[_a(R_EK, j)], S[_a(R_EX, j)] = thermal.churchill_chu_exps_1(S[_a(R_LR, j)])
+    vm.exp_into(_row(S, R_EK), _row(S, R_EK), vector)
+    vm.exp_into(_row(S, R_EX), _row(S, R_EX), vector)
+    vm.log1p_into(_row(S, R_EX), _row(S, R_EX), vector)
+    for j0 in range(LANES):
+        j = np.uint64(j0)
+        S[_a(R_EX, j)] = thermal.churchill_chu_nu_arg_1(S[_a(R_LR, j)], S[_a(R_LG, j)], S[_a(R_EX, j)])
+    vm.exp_into(_row(S, R_EX), _row(S, R_EX), vector)
+    for j0 in range(LANES):
+        j = np.uint64(j0)
+        S[_a(R_H, j)] = thermal.churchill_chu_from_1(S[_a(R_EK, j)], S[_a(R_EX, j)], S[_a(R_D, j)])
+
+
 @njit
 def _stage1(S, h, gh, fm, coriolis, relax, eyring):
     """Pass 3: ROS2's first stage of every lane (:func:`sma_grip_env.system.finger_step_into`'s
@@ -216,6 +254,12 @@ def _lanes(lo, hi, Pe, X, XI, obs, fm, fo, tkk, stp, vector):
     CUR = np.empty(n)
     J = np.zeros(n)
     split = np.zeros(n, dtype=np.bool_)
+    CC = np.zeros(n, dtype=np.bool_)
+    SA = np.zeros(n)
+    SM = np.zeros(n)
+    G0 = np.empty(n)
+    XP = np.empty(n)
+    TM = np.empty(n)
     ysplit = np.empty(ny)
     work = np.empty((4, ny))
     for j in range(LANES):
@@ -232,29 +276,58 @@ def _lanes(lo, hi, Pe, X, XI, obs, fm, fo, tkk, stp, vector):
         CUR[j] = 0.0 if stp.release_interlock and not tk.grip_command_1(XI[lo + j, tk.I_PHASE]) else cur
     for k in range(stp.n_substeps):
         # 1. per env: the stress shift's tendon force (ROS2's first stage's), the thermal sub-step
-        any_split = False
+        # (the Churchill-Chu coefficients of the enthalpy step over the block)
         for j in range(LANES):
             xa = S[_a(R_XA, j)]
             y0, y1, y2 = S[_a(R_Y, j)], S[_a(R_Y + 1, j)], S[_a(R_Y + 2, j)]
+            shift = False
+            Fr = (0.0, 0.0, 0.0, 0.0)
+            ca, cb, d = 1.0, 1.0, 1.0
             if j < n:
                 thr, kinr = _env_params(Pe, lo + j if per_env else 0)
-                T1, x1, dJ, _, shift, Fr = sy.thermal_substep_1(T[j], xa, CUR[j], h, (y0, y1, y2), 0, thr, kinr,
-                                                               fm, fo, stp.linear_thermal)
-                J[j] += dJ
-                T[j] = T1
-                split[j] = not (abs(x1 - xa) <= sy.XI_SPLIT)
-                if split[j]:
-                    any_split = True
-                    for r in range(9):
-                        SAVE[j, r] = S[_a(R_Y + r, j)]
-            else:
-                x1 = xa
-                shift = False
-                Fr = (0.0, 0.0, 0.0, 0.0)
+                shift, Fr, SA[j], SM[j] = sy.stress_shift_1((y0, y1, y2), xa, 0, kinr, fm, fo)
+                CC[j] = not stp.linear_thermal and thr.convection == thermal.Convection.churchill_chu
+                if CC[j]:
+                    ca, cb = thermal.churchill_chu_logs_1(T[j], thr.T_amb_K[0], thr.d_m[0])
+                    d = thr.d_m[0]
             if not shift:
                 Fr = sy.tendon_1(fg.excursion_1(y0, y1 - y0, y2 - y1, fm.r_m), xa, fo)
             S[_a(R_FR, j)], S[_a(R_FR + 1, j)], S[_a(R_FR + 2, j)], S[_a(R_FR + 3, j)] = Fr
+            S[_a(R_CA, j)], S[_a(R_CB, j)], S[_a(R_D, j)] = ca, cb, d
+        _churchill_chu(S, vector)
+        for j in range(n):  # the enthalpy step's predictor, with G at its start
+            if CC[j]:
+                thr, kinr = _env_params(Pe, lo + j if per_env else 0)
+                xa = S[_a(R_XA, j)]
+                G0[j] = thermal.conductance_from_1(thr, 0, T[j], S[_a(R_H, j)])
+                Tp, XP[j] = thermal.enthalpy_predictor_1(thr, kinr, 0, T[j], xa, h, SA[j], SM[j],
+                                                         CUR[j] * CUR[j] * thermal.resistance_1(thr, 0, xa), G0[j])
+                TM[j] = 0.5 * (T[j] + Tp)
+                S[_a(R_CA, j)], S[_a(R_CB, j)] = thermal.churchill_chu_logs_1(TM[j], thr.T_amb_K[0], thr.d_m[0])
+        _churchill_chu(S, vector)
+        any_split = False
+        for j in range(n):  # the corrector, with P and G at the midpoint (else the scalar sub-step)
+            thr, kinr = _env_params(Pe, lo + j if per_env else 0)
+            xa = S[_a(R_XA, j)]
+            i = CUR[j]
+            if CC[j]:
+                T1, x1, dJ, _, _, Gm = thermal.enthalpy_corrector_1(
+                    thr, kinr, 0, T[j], xa, h, SA[j], SM[j], i * i * thermal.resistance_1(thr, 0, 0.5 * (xa + XP[j])),
+                    thermal.conductance_from_1(thr, 0, TM[j], S[_a(R_H, j)]), G0[j])
+                if not (0.5 * h * Gm <= thr.heat_capacity_J_K[0]):  # enthalpy_step_1 splits this step
+                    T1, x1, dJ, _, _ = thermal.enthalpy_step_1(thr, kinr, 0, T[j], xa, i, h, SA[j], SM[j])
+            else:
+                T1, x1, dJ, _, _ = thermal.substep_1(thr, kinr, 0, T[j], xa, i, h, SA[j], SM[j], stp.linear_thermal)
+            J[j] += dJ
+            T[j] = T1
             S[_a(R_XB, j)] = x1
+            split[j] = not (abs(x1 - xa) <= sy.XI_SPLIT)
+            if split[j]:
+                any_split = True
+                for r in range(9):
+                    SAVE[j, r] = S[_a(R_Y + r, j)]
+        for j in range(n, LANES):
+            S[_a(R_XB, j)] = S[_a(R_XA, j)]
         # 2.-3. ROS2's first stage
         _transcendentals(S, R_Y, fm, eyring, vector)
         _stage1(S, h, gh, fm, stp.coriolis, relax, eyring)

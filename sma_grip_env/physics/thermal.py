@@ -162,15 +162,44 @@ def churchill_chu_h_1(T, T_amb, d):
     of six powers, the same law to a few ulp (the env step evaluates it twice per thermal
     sub-step; six ``pow`` calls were a fifth of the env step).
     """
+    r, g = churchill_chu_logs_1(T, T_amb, d)
+    lr, lg = math.log(r), math.log(g)
+    a_k, a_x = churchill_chu_exps_1(lr)
+    return churchill_chu_from_1(math.exp(a_k), math.exp(churchill_chu_nu_arg_1(lr, lg, math.log1p(math.exp(a_x)))), d)
+
+
+# churchill_chu_h_1 in the pieces between its transcendentals (the lane kernel takes those for a
+# block of wires at once, sma_grip_env.physics.vecmath): logs -> exps -> log1p -> nu_arg -> from
+@njit_inline
+def churchill_chu_logs_1(T, T_amb, d):
+    """The arguments of :func:`churchill_chu_h_1`'s two logarithms: r = T_film / 300 K and
+    g dT d^3 / T_film."""
     dT = max(T - T_amb, 1e-6)
     # below ambient (never in a step, which keeps T >= T_amb; a trial state of an adaptive
     # solver can be anywhere) the law is taken at ambient, as dT is: finite for every T
     T_film = 0.5 * (max(T, T_amb) + T_amb)
-    lr = math.log(T_film / 300.0)
-    k = 0.0263 * math.exp(0.82 * lr)
-    ln_Ra = math.log(G_ACCEL * dT * d ** 3 / T_film) - (_LN_NU_ALPHA + 3.55 * lr)  # Ra = g dT d^3 / (T_film nu alpha)
-    X = math.exp((9.0 / 16.0) * (_LN_0559_PR + 0.05 * lr))                          # (0.559 / Pr)^(9/16)
-    Nu = (0.60 + 0.387 * math.exp(ln_Ra / 6.0 - (8.0 / 27.0) * math.log1p(X))) ** 2
+    return T_film / 300.0, G_ACCEL * dT * d ** 3 / T_film
+
+
+@njit_inline
+def churchill_chu_exps_1(lr):
+    """The arguments of the two exponentials of ln r: k / 0.0263 = r^0.82 and X = (0.559 / Pr)^(9/16)."""
+    return 0.82 * lr, (9.0 / 16.0) * (_LN_0559_PR + 0.05 * lr)
+
+
+@njit_inline
+def churchill_chu_nu_arg_1(lr, lg, l1x):
+    """ln(Ra) / 6 - 8/27 ln(1 + X), from ln r, ln(g dT d^3 / T_film) and log1p(X)
+    (Ra = g dT d^3 / (T_film nu alpha))."""
+    ln_Ra = lg - (_LN_NU_ALPHA + 3.55 * lr)
+    return ln_Ra / 6.0 - (8.0 / 27.0) * l1x
+
+
+@njit_inline
+def churchill_chu_from_1(r082, e_nu, d):
+    """h = Nu k / d from r^0.82 and exp(:func:`churchill_chu_nu_arg_1`)."""
+    k = 0.0263 * r082
+    Nu = (0.60 + 0.387 * e_nu) ** 2
     return Nu * k / d
 
 
@@ -178,10 +207,18 @@ def churchill_chu_h_1(T, T_amb, d):
 def conductance_1(th, e, T):
     """Heat-loss conductance G(T) = (h_conv(T) + h_rad(T)) A, so that loss = G (T - T_amb);
     h_conv = convection_scale times the law's coefficient (h_W_m2K, or Churchill-Chu)."""
+    return conductance_from_1(th, e, T, 0.0 if th.convection == Convection.constant else
+                              churchill_chu_h_1(T, th.T_amb_K[e], th.d_m[e]))
+
+
+@njit_inline
+def conductance_from_1(th, e, T, h_cc):
+    """:func:`conductance_1` with the Churchill-Chu coefficient at T given (``h_cc``; unused with
+    constant convection)."""
     if th.convection == Convection.constant:
         h = th.convection_scale[e] * th.h_W_m2K[e]
     else:
-        h = th.convection_scale[e] * churchill_chu_h_1(T, th.T_amb_K[e], th.d_m[e])
+        h = th.convection_scale[e] * h_cc
     eps = th.emissivity[e]
     if eps > 0.0:
         Ta = th.T_amb_K[e]
@@ -249,15 +286,34 @@ def _enthalpy_trapezoid_1(kin, e, T, xi, h, mc, mL, Ta, P, G, sA, sM):
 def _enthalpy_once_1(th, kin, e, T, xi, i, h, sA, sM):
     """One trapezoidal enthalpy step of length h (see :func:`enthalpy_step_1`); also returns
     the largest conductance G it used (the predictor's, at T, or the corrector's)."""
-    mc, mL, Ta = th.heat_capacity_J_K[e], th.latent_heat_J[e], th.T_amb_K[e]
-    P = i * i * resistance_1(th, e, xi)
     G = conductance_1(th, e, T)
-    G0 = G
-    if th.resistance != Resistance.constant or th.convection != Convection.constant or th.emissivity[e] > 0.0:
-        Tp, xp = _enthalpy_trapezoid_1(kin, e, T, xi, h, mc, mL, Ta, P, G, sA, sM)
-        P = i * i * resistance_1(th, e, 0.5 * (xi + xp))
-        G = conductance_1(th, e, 0.5 * (T + Tp))
-    T1, xi1 = _enthalpy_trapezoid_1(kin, e, T, xi, h, mc, mL, Ta, P, G, sA, sM)
+    P = i * i * resistance_1(th, e, xi)
+    if not varying_1(th, e):
+        return enthalpy_corrector_1(th, kin, e, T, xi, h, sA, sM, P, G, G)
+    Tp, xp = enthalpy_predictor_1(th, kin, e, T, xi, h, sA, sM, P, G)
+    return enthalpy_corrector_1(th, kin, e, T, xi, h, sA, sM, i * i * resistance_1(th, e, 0.5 * (xi + xp)),
+                                conductance_1(th, e, 0.5 * (T + Tp)), G)
+
+
+@njit_inline
+def varying_1(th, e):
+    """Whether R or G vary (then :func:`_enthalpy_once_1` takes them at the step's midpoint)."""
+    return th.resistance != Resistance.constant or th.convection != Convection.constant or th.emissivity[e] > 0.0
+
+
+@njit_inline
+def enthalpy_predictor_1(th, kin, e, T, xi, h, sA, sM, P, G):
+    """The predictor of :func:`_enthalpy_once_1`: the trapezoid with P and G at its start."""
+    return _enthalpy_trapezoid_1(kin, e, T, xi, h, th.heat_capacity_J_K[e], th.latent_heat_J[e], th.T_amb_K[e], P,
+                                 G, sA, sM)
+
+
+@njit_inline
+def enthalpy_corrector_1(th, kin, e, T, xi, h, sA, sM, P, G, G0):
+    """The step of :func:`_enthalpy_once_1` with P and G (at the midpoint, or the start when they
+    are constant; ``G0`` the conductance at the start): (T, xi, joule, convected, latent, max G)."""
+    mL, Ta = th.latent_heat_J[e], th.T_amb_K[e]
+    T1, xi1 = _enthalpy_trapezoid_1(kin, e, T, xi, h, th.heat_capacity_J_K[e], mL, Ta, P, G, sA, sM)
     return T1, xi1, h * P, 0.5 * h * G * ((T - Ta) + (T1 - Ta)), mL * (xi1 - xi), max(G0, G)
 
 

@@ -49,7 +49,7 @@ def _available() -> bool:
         return False
     try:
         lib_handle = ctypes.CDLL(lib)
-        for name in ("cos", "sin", "expm1"):
+        for name in ("cos", "sin", "expm1", "exp", "log", "log1p"):
             getattr(lib_handle, f"_ZGVdN4v_{name}")
         llvm.load_library_permanently(lib)
     except (OSError, AttributeError, RuntimeError):
@@ -85,6 +85,7 @@ def _packed4(name: str):
 
 if AVAILABLE:
     _cos4, _sin4, _expm1_4 = _packed4("cos"), _packed4("sin"), _packed4("expm1")
+    _exp4, _log4, _log1p4 = _packed4("exp"), _packed4("log"), _packed4("log1p")
 else:  # never called (vector is ANDed with AVAILABLE below); the scalar forms keep the code typable
     @njit
     def _cos4(a, b, c, d):
@@ -97,6 +98,18 @@ else:  # never called (vector is ANDed with AVAILABLE below); the scalar forms k
     @njit
     def _expm1_4(a, b, c, d):
         return math.expm1(a), math.expm1(b), math.expm1(c), math.expm1(d)
+
+    @njit
+    def _exp4(a, b, c, d):
+        return math.exp(a), math.exp(b), math.exp(c), math.exp(d)
+
+    @njit
+    def _log4(a, b, c, d):
+        return math.log(a), math.log(b), math.log(c), math.log(d)
+
+    @njit
+    def _log1p4(a, b, c, d):
+        return math.log1p(a), math.log1p(b), math.log1p(c), math.log1p(d)
 
 _VECTOR = AVAILABLE
 
@@ -133,3 +146,48 @@ def expm1_abs_into(x, out, vector):
         i0 = n4
     for i in range(i0, n):
         out[i] = math.expm1(abs(x[i]))
+
+
+@njit
+def exp_into(x, out, vector):
+    """out[i] = exp x[i] (``vector`` as in :func:`cos_sin_into`)."""
+    n = x.shape[0]
+    i0 = 0
+    if vector and _VECTOR:
+        n4 = n - n % 4
+        for j in range(0, n4, 4):
+            i = np.uint64(j)
+            out[i], out[i + 1], out[i + 2], out[i + 3] = _exp4(x[i], x[i + 1], x[i + 2], x[i + 3])
+        i0 = n4
+    for i in range(i0, n):
+        out[i] = math.exp(x[i])
+
+
+@njit
+def log_into(x, out, vector):
+    """out[i] = log x[i] (``vector`` as in :func:`cos_sin_into`)."""
+    n = x.shape[0]
+    i0 = 0
+    if vector and _VECTOR:
+        n4 = n - n % 4
+        for j in range(0, n4, 4):
+            i = np.uint64(j)
+            out[i], out[i + 1], out[i + 2], out[i + 3] = _log4(x[i], x[i + 1], x[i + 2], x[i + 3])
+        i0 = n4
+    for i in range(i0, n):
+        out[i] = math.log(x[i])
+
+
+@njit
+def log1p_into(x, out, vector):
+    """out[i] = log1p x[i] (``vector`` as in :func:`cos_sin_into`)."""
+    n = x.shape[0]
+    i0 = 0
+    if vector and _VECTOR:
+        n4 = n - n % 4
+        for j in range(0, n4, 4):
+            i = np.uint64(j)
+            out[i], out[i + 1], out[i + 2], out[i + 3] = _log1p4(x[i], x[i + 1], x[i + 2], x[i + 3])
+        i0 = n4
+    for i in range(i0, n):
+        out[i] = math.log1p(x[i])
