@@ -25,7 +25,9 @@ the transcendental calls (exp, log, pow, cos, sin, cosh, ...) are listed by name
 
 Then, in the same run, the compiled kernel is timed: ``kernel.env_step`` (serial, one
 thread) over the same closed-loop episode in ``--envs`` envs at once (64; only the kernel
-calls are timed: mean µs per env-step over the episode, and the median call), and the
+calls are timed: mean µs per env-step over the episode, and the median call), the same for
+the lanes the vector env steps with (``envs.lanes.env_step_lanes``, with libmvec and with the
+scalar libm: the same operations, so the same flop count), and the
 machine's practical peak is measured as numpy's float64 matrix product (OpenBLAS dgemm,
 n = 1536, one thread: 2 n^3 flops per product, best of 5). The fraction of peak is the
 counted flops per env-step / the kernel's mean time / the dgemm rate.
@@ -243,9 +245,9 @@ def _time_transcendentals() -> dict[str, float]:
     return out
 
 
-def _time_kernel(args, K, SMAGripVectorEnv, make_controller) -> dict:
-    """µs per env-step of the compiled ``kernel.env_step`` (serial) over the same closed-loop
-    episode as the count, in ``--envs`` envs at once, and the dgemm peak."""
+def _episode_us(args, step, K, SMAGripVectorEnv, make_controller) -> tuple[float, float, int]:
+    """(mean, median-call) µs per env-step of ``step(P, Pe, X, XI, obs)`` over the closed-loop
+    episode in ``--envs`` envs at once (only the kernel calls timed), and the episode's steps."""
     venv = SMAGripVectorEnv(num_envs=args.envs, preset=args.preset, scene=args.scene)
     obs, _ = venv.reset(seed=0)
     ctl = make_controller("thermostat-tuned")
@@ -255,7 +257,7 @@ def _time_kernel(args, K, SMAGripVectorEnv, make_controller) -> dict:
     while True:
         buf.X[:, K.X_ACTION] = K.real_actions(ctl.act(obs), args.envs)
         t0 = time.perf_counter()
-        status = K.env_step(P, Pe, buf.X, buf.XI, buf.obs)
+        status = step(P, Pe, buf.X, buf.XI, buf.obs)
         dt = time.perf_counter() - t0
         if status != K.OK:
             raise RuntimeError(f"kernel status {status} at step {steps}")
@@ -265,6 +267,22 @@ def _time_kernel(args, K, SMAGripVectorEnv, make_controller) -> dict:
         obs = buf.obs
         if (buf.out[:, K.tk.O_TERMINATED] > 0.5).any() or (buf.out[:, K.tk.O_TRUNCATED] > 0.5).any():
             break
+    return 1e6 * total / (steps * args.envs), 1e6 * float(np.median(per_call)) / args.envs, steps
+
+
+def _time_kernel(args, K, SMAGripVectorEnv, make_controller) -> dict:
+    """µs per env-step of the compiled ``kernel.env_step`` (serial) and of the lanes
+    (``envs.lanes.env_step_lanes``, serial, with libmvec and with the scalar libm) over the same
+    closed-loop episode as the count, in ``--envs`` envs at once, and the dgemm peak."""
+    from sma_grip_env.envs import lanes
+
+    mean, median, steps = _episode_us(args, K.env_step, K, SMAGripVectorEnv, make_controller)
+    out = {"kernel_envs": args.envs, "kernel_steps": steps, "kernel_us_per_env_step_mean": mean,
+           "kernel_us_per_env_step_median_call": median}
+    for name, vector in (("lanes", lanes.VECTOR_MATH), ("lanes_scalar_libm", False)):
+        m, _, _ = _episode_us(args, lambda P, Pe, X, XI, o, v=vector: lanes.env_step_lanes(P, Pe, X, XI, o, v), K,
+                              SMAGripVectorEnv, make_controller)
+        out[f"{name}_us_per_env_step_mean"] = m
     rng = np.random.default_rng(0)
     n = 1536
     a, b = rng.standard_normal((n, n)), rng.standard_normal((n, n))
@@ -273,10 +291,8 @@ def _time_kernel(args, K, SMAGripVectorEnv, make_controller) -> dict:
         t0 = time.perf_counter()
         a @ b
         best = min(best, time.perf_counter() - t0)
-    return {"kernel_envs": args.envs, "kernel_steps": steps,
-            "kernel_us_per_env_step_mean": 1e6 * total / (steps * args.envs),
-            "kernel_us_per_env_step_median_call": 1e6 * float(np.median(per_call)) / args.envs,
-            "dgemm_gflops_1_thread": 2 * n**3 / best / 1e9}
+    out["dgemm_gflops_1_thread"] = 2 * n**3 / best / 1e9
+    return out
 
 
 def main(argv=None) -> int:
@@ -360,6 +376,8 @@ def main(argv=None) -> int:
     summary["transcendental_floor_us"] = sum(summary["mean_transcendental"].get(k, 0.0) * v for k, v in ns.items()) / 1e3
     summary["gflops_in_kernel"] = summary["flops_per_env_step"]["mean"] / timing["kernel_us_per_env_step_mean"] / 1e3
     summary["fraction_of_dgemm_peak"] = summary["gflops_in_kernel"] / timing["dgemm_gflops_1_thread"]
+    summary["gflops_in_lanes"] = summary["flops_per_env_step"]["mean"] / timing["lanes_us_per_env_step_mean"] / 1e3
+    summary["lanes_fraction_of_dgemm_peak"] = summary["gflops_in_lanes"] / timing["dgemm_gflops_1_thread"]
     text = json.dumps(summary, indent=2)
     print(text)
     if args.json:
