@@ -203,15 +203,24 @@ def stress_shift_1(y, xe, p, kin, fm, fo):
     """The stress shift of :func:`thermal_substep_1`: (shift, Fr, sA, sM), whether the preset
     shifts, the tendon force and slopes at (y, xe) then (zeros if not), and the shifts (K) of
     As, Af and of Ms, Mf."""
-    cM = kin.stress_shift_M_K_per_N[p]
-    cA = kin.stress_shift_A_K_per_N[p]
-    shift = cM > 0.0 or cA > 0.0
-    Fr = (0.0, 0.0, 0.0, 0.0)
-    F = 0.0
-    if shift:
-        Fr = tendon_1(fg.excursion_1(y[0], y[1] - y[0], y[2] - y[1], fm.r_m), xe, fo)
-        F = Fr[0]
-    return shift, Fr, cA * F, cM * F
+    if not shifts_1(kin, p):
+        return stress_shift_from_1(kin, p, False, (0.0, 0.0, 0.0, 0.0))
+    return stress_shift_from_1(kin, p, True, tendon_1(fg.excursion_1(y[0], y[1] - y[0], y[2] - y[1], fm.r_m), xe,
+                                                      fo))
+
+
+@njit_inline
+def shifts_1(kin, p):
+    """Whether parameter set ``p`` shifts the transformation temperatures with the force."""
+    return kin.stress_shift_M_K_per_N[p] > 0.0 or kin.stress_shift_A_K_per_N[p] > 0.0
+
+
+@njit_inline
+def stress_shift_from_1(kin, p, shift, Fr):
+    """:func:`stress_shift_1` from the tendon force and slopes ``Fr`` (zeros unless ``shift``)."""
+    F = Fr[0] if shift else 0.0
+    return shift, Fr if shift else (0.0, 0.0, 0.0, 0.0), kin.stress_shift_A_K_per_N[p] * F, \
+        kin.stress_shift_M_K_per_N[p] * F
 
 
 @njit_inline

@@ -137,18 +137,31 @@ def after_physics_1(x, bi, T0, ex_prev, T1, xi1, joule, fm, fo, tkk, relax, o):
     ``x`` to (T1, xi1) from T0 and the excursion ``ex_prev``: the row's T, xi (and theta_v
     without relaxation), the finiteness check and the bookkeeping; returns ``(finite, ex, F)``.
     The lane kernel (:mod:`sma_grip_env.envs.lanes`) ends each env's step with it too."""
+    put_physics_1(x, T1, xi1, relax)
+    ex = _excursion(x, fm.r_m)
+    return after_physics_from_1(x, bi, T0, ex_prev, T1, ex, S.tendon_1(ex, xi1, fo)[0], joule, tkk, o)
+
+
+@njit_inline
+def put_physics_1(x, T1, xi1, relax):
+    """T and xi into the row (the finger state is there already) and, without relaxation,
+    theta_v following the joints."""
     x[X_T] = T1
     x[X_XI] = xi1
     if not relax:
         x[X_THV] = x[X_Q]
         x[X_THV + 1] = x[X_Q + 1] - x[X_Q]
         x[X_THV + 2] = x[X_Q + 2] - x[X_Q + 1]
+
+
+@njit_inline
+def after_physics_from_1(x, bi, T0, ex_prev, T1, ex, F, joule, tkk, o):
+    """The rest of :func:`after_physics_1` from the excursion ``ex`` and the tendon force ``F``
+    after the step (the lanes solve for F over the block)."""
     finite = True
     for j in range(N_STATE):
         if not math.isfinite(x[j]):
             finite = False
-    ex = _excursion(x, fm.r_m)
-    F = S.tendon_1(ex, xi1, fo)[0]
     tk.advance_1(tkk, x[X_BOOK:X_ACTION], bi, ex_prev, T0, ex, F, T1, joule, o)
     return finite, ex, F
 

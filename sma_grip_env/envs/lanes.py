@@ -36,12 +36,13 @@ from ..integrators import Integrator
 from ..integrators.fixed_step import ROS2_GAMMA, ros2_k2_t, ros2_point_t, ros2_stage1_t, ros2_update_t
 from ..physics import dynamics as dyn
 from ..physics import finger as fg
+from ..physics import tendon as td
 from ..physics import thermal
 from ..physics import vecmath as vm
 from ..physics._jit import njit, njit_inline, njit_parallel, prange
 from . import task as tk
 from .kernel import (BAD_ACTION, NON_FINITE, OK, X_ACTION, X_OUT, X_Q, X_T, X_XI, _actions_finite, _env_params,
-                     _env_step_one, _excursion, _shared_params, after_physics_1, ends_1, finish_1)
+                     _env_step_one, _excursion, _shared_params, after_physics_from_1, ends_1, finish_1, put_physics_1)
 
 # A lane loop reads and writes dozens of rows; LLVM's loop vectorizer checks at run time that
 # they do not overlap, and by default gives up beyond 8 such checks ("too many memory checks
@@ -87,7 +88,20 @@ R_EK = R_LG + 1
 R_EX = R_EK + 1
 R_H = R_EX + 1
 R_D = R_H + 1
-N_ROWS = R_D + 1
+# the tendon solves' lock-step state (physics.tendon.tendon_bracket_1 / tendon_iterate_1): the
+# point's xi, u, the bracket, the iterate, the tolerance, whether the env still iterates,
+# whether its solve ended exactly on the root, whether it solves at all, the law there
+R_TXI = R_D + 1
+R_TU = R_TXI + 1
+R_TLO = R_TU + 1
+R_THI = R_TLO + 1
+R_TD = R_THI + 1
+R_TTOL = R_TD + 1
+R_TACT = R_TTOL + 1
+R_TEX = R_TACT + 1
+R_TLIVE = R_TEX + 1
+R_TF = R_TLIVE + 1  # 3 rows: F, dF/d(delta), dF/d(xi) of the coil law
+N_ROWS = R_TF + 3
 
 
 @njit_inline
@@ -204,6 +218,76 @@ def _churchill_chu(S, vector):
 
 
 @njit
+def _tendon(S, r_y, fm, fo):
+    """:func:`sma_grip_env.physics.tendon.tendon_1` of every lane at the link angles in rows
+    r_y..r_y+2 and xi in row R_TXI, into rows R_FR..: the same solve in lock-step — each lane
+    iterates :func:`~sma_grip_env.physics.tendon.tendon_iterate_1` until its own stop, the
+    lanes that stopped carry their values through the block's remaining iterations unchanged."""
+    c = fo.tendon_compliance_m_N
+    for j0 in range(LANES):
+        j = np.uint64(j0)
+        q0, q1, q2 = S[_a(r_y, j)], S[_a(r_y + 1, j)], S[_a(r_y + 2, j)]
+        u = fo.delta0_m - fg.excursion_1(q0, q1 - q0, q2 - q1, fm.r_m)
+        xi = S[_a(R_TXI, j)]
+        F, kd, kx = td.tendon_force_1(u, xi, fo)
+        lo, hi, d, tol = td.tendon_bracket_1(u, c, F, kd)
+        live = c != 0.0 and F > 0.0
+        S[_a(R_TU, j)], S[_a(R_TLO, j)], S[_a(R_THI, j)], S[_a(R_TD, j)], S[_a(R_TTOL, j)] = u, lo, hi, d, tol
+        S[_a(R_TLIVE, j)] = 1.0 if live else 0.0
+        S[_a(R_TACT, j)] = 1.0 if live else 0.0
+        S[_a(R_TEX, j)] = 0.0
+        # the rigid tendon's result, and the slack coil's (tendon_1's early returns)
+        rigid = c == 0.0
+        S[_a(R_FR, j)] = F if rigid else 0.0
+        S[_a(R_FR + 1, j)] = -kd if rigid else 0.0
+        S[_a(R_FR + 2, j)] = kx if rigid else 0.0
+        S[_a(R_FR + 3, j)] = u
+    if c == 0.0:
+        return
+    # the iterations with the force law known in each copy of the loop (no branch on it inside)
+    if fo.model == td.ForceLaw.two_state:
+        _tendon_iterations(S, c, fo)
+    else:
+        _tendon_iterations(S, c, fo)
+    for j0 in range(LANES):
+        j = np.uint64(j0)
+        d = S[_a(R_TD, j)]
+        F, kd, kx = td.tendon_force_1(d, S[_a(R_TXI, j)], fo)
+        exact = S[_a(R_TEX, j)] > 0.0
+        F, dF, dFx, d = td.tendon_result_1(F if not exact else S[_a(R_TF, j)], kd if not exact else S[_a(R_TF + 1, j)],
+                                           kx if not exact else S[_a(R_TF + 2, j)], d, c)
+        live = S[_a(R_TLIVE, j)] > 0.0
+        S[_a(R_FR, j)] = F if live else S[_a(R_FR, j)]
+        S[_a(R_FR + 1, j)] = dF if live else S[_a(R_FR + 1, j)]
+        S[_a(R_FR + 2, j)] = dFx if live else S[_a(R_FR + 2, j)]
+        S[_a(R_FR + 3, j)] = d if live else S[_a(R_FR + 3, j)]
+
+
+@njit_inline
+def _tendon_iterations(S, c, fo):
+    for _ in range(td.TENDON_SOLVE_MAX_ITER):
+        n_act = 0
+        for j0 in range(LANES):
+            j = np.uint64(j0)
+            act = S[_a(R_TACT, j)] > 0.0
+            d, lo, hi, F, kd, kx, exact, stop = td.tendon_iterate_1(
+                S[_a(R_TD, j)], S[_a(R_TLO, j)], S[_a(R_THI, j)], S[_a(R_TU, j)], c, S[_a(R_TTOL, j)],
+                S[_a(R_TXI, j)], fo)
+            S[_a(R_TD, j)] = d if act else S[_a(R_TD, j)]
+            S[_a(R_TLO, j)] = lo if act else S[_a(R_TLO, j)]
+            S[_a(R_THI, j)] = hi if act else S[_a(R_THI, j)]
+            S[_a(R_TF, j)] = F if act else S[_a(R_TF, j)]
+            S[_a(R_TF + 1, j)] = kd if act else S[_a(R_TF + 1, j)]
+            S[_a(R_TF + 2, j)] = kx if act else S[_a(R_TF + 2, j)]
+            S[_a(R_TEX, j)] = (1.0 if exact else 0.0) if act else S[_a(R_TEX, j)]
+            go = act and not stop
+            S[_a(R_TACT, j)] = 1.0 if go else 0.0
+            n_act += 1 if go else 0
+        if n_act == 0:
+            break
+
+
+@njit
 def _stage1(S, h, gh, fm, coriolis, relax, eyring):
     """Pass 3: ROS2's first stage of every lane (:func:`sma_grip_env.system.finger_step_into`'s
     operations on values): k1 = W^-1 (f + g h f_t), g h f_t and the second stage's point."""
@@ -278,21 +362,18 @@ def _lanes(lo, hi, Pe, X, XI, obs, fm, fo, tkk, stp, vector):
         # 1. per env: the stress shift's tendon force (ROS2's first stage's), the thermal sub-step
         # (the Churchill-Chu coefficients of the enthalpy step over the block)
         for j in range(LANES):
-            xa = S[_a(R_XA, j)]
-            y0, y1, y2 = S[_a(R_Y, j)], S[_a(R_Y + 1, j)], S[_a(R_Y + 2, j)]
-            shift = False
-            Fr = (0.0, 0.0, 0.0, 0.0)
+            S[_a(R_TXI, j)] = S[_a(R_XA, j)]
+        _tendon(S, R_Y, fm, fo)  # at (y, xa): the stress shift's force and ROS2's first stage's
+        for j in range(LANES):
             ca, cb, d = 1.0, 1.0, 1.0
             if j < n:
                 thr, kinr = _env_params(Pe, lo + j if per_env else 0)
-                shift, Fr, SA[j], SM[j] = sy.stress_shift_1((y0, y1, y2), xa, 0, kinr, fm, fo)
+                _, _, SA[j], SM[j] = sy.stress_shift_from_1(kinr, 0, sy.shifts_1(kinr, 0), (
+                    S[_a(R_FR, j)], S[_a(R_FR + 1, j)], S[_a(R_FR + 2, j)], S[_a(R_FR + 3, j)]))
                 CC[j] = not stp.linear_thermal and thr.convection == thermal.Convection.churchill_chu
                 if CC[j]:
                     ca, cb = thermal.churchill_chu_logs_1(T[j], thr.T_amb_K[0], thr.d_m[0])
                     d = thr.d_m[0]
-            if not shift:
-                Fr = sy.tendon_1(fg.excursion_1(y0, y1 - y0, y2 - y1, fm.r_m), xa, fo)
-            S[_a(R_FR, j)], S[_a(R_FR + 1, j)], S[_a(R_FR + 2, j)], S[_a(R_FR + 3, j)] = Fr
             S[_a(R_CA, j)], S[_a(R_CB, j)], S[_a(R_D, j)] = ca, cb, d
         _churchill_chu(S, vector)
         for j in range(n):  # the enthalpy step's predictor, with G at its start
@@ -335,10 +416,8 @@ def _lanes(lo, hi, Pe, X, XI, obs, fm, fo, tkk, stp, vector):
         t, ta = k * h, k * h
         for j in range(LANES):
             xa, xb = S[_a(R_XA, j)], S[_a(R_XB, j)]
-            xi2 = xa + ((t + h) - ta) / h * (xb - xa)
-            q0, q1, q2 = S[_a(R_YS, j)], S[_a(R_YS + 1, j)], S[_a(R_YS + 2, j)]
-            S[_a(R_FR, j)], S[_a(R_FR + 1, j)], S[_a(R_FR + 2, j)], S[_a(R_FR + 3, j)] = sy.tendon_1(
-                fg.excursion_1(q0, q1 - q0, q2 - q1, fm.r_m), xi2, fo)
+            S[_a(R_TXI, j)] = xa + ((t + h) - ta) / h * (xb - xa)
+        _tendon(S, R_YS, fm, fo)
         _transcendentals(S, R_YS, fm, eyring, vector)
         # 5. the second stage and update
         _stage2(S, h, fm, stp.coriolis, relax, eyring)
@@ -353,6 +432,9 @@ def _lanes(lo, hi, Pe, X, XI, obs, fm, fo, tkk, stp, vector):
                         S[_a(R_Y + r, j)] = ysplit[r]
         for j in range(LANES):
             S[_a(R_XA, j)] = S[_a(R_XB, j)]
+    for j in range(LANES):
+        S[_a(R_TXI, j)] = S[_a(R_XA, j)]
+    _tendon(S, R_Y, fm, fo)  # the force after the step (after_physics_1's)
     status = OK
     for j in range(n):
         e = lo + j
@@ -361,7 +443,9 @@ def _lanes(lo, hi, Pe, X, XI, obs, fm, fo, tkk, stp, vector):
         o = x[X_OUT:]
         for r in range(ny):
             x[X_Q + r] = S[_a(R_Y + r, j)]
-        finite, _, F = after_physics_1(x, bi, T0[j], EX0[j], T[j], S[_a(R_XA, j)], J[j], fm, fo, tkk, relax, o)
+        put_physics_1(x, T[j], S[_a(R_XA, j)], relax)
+        finite, _, F = after_physics_from_1(x, bi, T0[j], EX0[j], T[j], _excursion(x, fm.r_m), S[_a(R_FR, j)],
+                                            J[j], tkk, o)
         if not finite:
             status = NON_FINITE
         _, truncated = ends_1(bi, o, tkk)

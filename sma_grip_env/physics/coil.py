@@ -222,8 +222,12 @@ def table_force_1(delta, grid0, dgrid, table):
     interpolation (extrapolating the end segments); returns (F, dF/d(delta))."""
     u = (delta - grid0) / dgrid
     n = table.shape[0]
-    j = int(math.floor(u))
-    j = min(max(j, 0), n - 2)
+    # the segment, clamped to the table's ends (u clamped first, so that only a small float
+    # reaches the integer conversion: the same segment for every finite u, none of the
+    # conversion's out-of-range cases, and branch-free for a loop over packed lanes); a NaN
+    # stretch takes the first segment (its force is NaN all the same)
+    uc = min(max(u, -1.0), n - 1.0) if u == u else 0.0
+    j = min(max(int(math.floor(uc)), 0), n - 2)
     slope = (table[j + 1] - table[j]) / dgrid
     return table[j] + (delta - grid0 - j * dgrid) * slope, slope
 

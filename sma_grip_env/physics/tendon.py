@@ -110,29 +110,48 @@ def tendon_1(excursion, xi, fo):
     F, kd, kx = tendon_force_1(u, xi, fo)
     if F <= 0.0:
         return 0.0, 0.0, 0.0, u
-    hi = u
-    lo = u - c * F
-    d = u - c * F / (1.0 + c * kd)       # Newton from the slack end
-    tol = 1e-15 * (1.0 + abs(u))
+    lo, hi, d, tol = tendon_bracket_1(u, c, F, kd)
     exact = False
     for _ in range(TENDON_SOLVE_MAX_ITER):
-        if not (lo < d < hi):              # strictly inside, else bisect (a Newton step onto an
-            d = 0.5 * (lo + hi)            # end of the bracket can cycle between the ends)
-        F, kd, kx = tendon_force_1(d, xi, fo)
-        phi = d + c * F - u
-        if phi == 0.0:
-            exact = True                   # F, kd, kx are the law's at this d already
-            break                          # (~3/4 of the solves along an episode end here)
-        if phi > 0.0:
-            hi = d
-        else:
-            lo = d
-        step = phi / (1.0 + c * kd)
-        d -= step
-        if abs(step) <= tol or hi - lo <= tol:
+        d, lo, hi, F, kd, kx, exact, stop = tendon_iterate_1(d, lo, hi, u, c, tol, xi, fo)
+        if stop:
             break
     if not exact:
         F, kd, kx = tendon_force_1(d, xi, fo)
+    return tendon_result_1(F, kd, kx, d, c)
+
+
+# tendon_1's solve in pieces: the lane kernel (sma_grip_env.envs.lanes) iterates them for a block
+# of envs in lock-step, each env stopping where this loop stops
+@njit_inline
+def tendon_bracket_1(u, c, F, kd):
+    """The solve's start from the slack end u (F, kd the coil's force and slope there): the
+    bracket [u - c F, u], the first Newton point and the tolerance: (lo, hi, d, tol)."""
+    return u - c * F, u, u - c * F / (1.0 + c * kd), 1e-15 * (1.0 + abs(u))
+
+
+@njit_inline
+def tendon_iterate_1(d, lo, hi, u, c, tol, xi, fo):
+    """One iteration of the safeguarded Newton solve of :func:`tendon_1`: returns (d, lo, hi, F,
+    kd, kx, exact, stop) — the next point (the same d when exact), the bracket, the law at the
+    point it evaluated, whether that point is the root exactly and whether the solve stops."""
+    if not (lo < d < hi):              # strictly inside, else bisect (a Newton step onto an
+        d = 0.5 * (lo + hi)            # end of the bracket can cycle between the ends)
+    F, kd, kx = tendon_force_1(d, xi, fo)
+    phi = d + c * F - u
+    if phi == 0.0:                     # F, kd, kx are the law's at this d already
+        return d, lo, hi, F, kd, kx, True, True   # (~3/4 of the solves along an episode end here)
+    if phi > 0.0:
+        hi = d
+    else:
+        lo = d
+    step = phi / (1.0 + c * kd)
+    return d - step, lo, hi, F, kd, kx, False, abs(step) <= tol or hi - lo <= tol
+
+
+@njit_inline
+def tendon_result_1(F, kd, kx, d, c):
+    """(F, dF/d(excursion), dF/d(xi), delta) of :func:`tendon_1` from the law at the solution d."""
     den = 1.0 + c * kd
     return F, -kd / den, kx / den, d
 
