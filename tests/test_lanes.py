@@ -78,9 +78,18 @@ def test_lanes_with_scalar_libm_are_the_scalar_kernel_bit_for_bit(preset, scene,
     assert np.array_equal(h["Oa"], h["Ob"])
 
 
-def test_lanes_markov_action_repeat_falls_back_bit_for_bit():
-    h = _pair(40, 60, True, preset="default", markov_observation=True, action_repeat=3)
-    assert _same(h["Xa"], h["Xb"]) and np.array_equal(h["Oa"], h["Ob"])
+# the shipped PPO policies' env (runs/ppo-default-rand/config.yaml): five physics steps per
+# decision, the release interlock, the potential-based shaping paid back inside the decision
+PPO_ENV = dict(preset="default", action_repeat=5, markov_observation=True, release_interlock=True,
+               reward={"shaping": 1.0, "shaping_thermal": 1.0, "shaping_gamma": 0.998}, randomization=True)
+
+
+@pytest.mark.parametrize("extra", [dict(markov_observation=True, action_repeat=3), PPO_ENV],
+                         ids=["markov-repeat3", "ppo-env"])
+def test_lanes_with_action_repeat_bit_for_bit(extra):
+    # envs whose episode ends inside a decision stop there while the others go on
+    h = _pair(70, 200, False, **extra)
+    assert _same(h["Xa"], h["Xb"]) and np.array_equal(h["XIa"], h["XIb"]) and np.array_equal(h["Oa"], h["Ob"])
 
 
 def test_lanes_split_substeps_bit_for_bit(tmp_path):
@@ -97,6 +106,15 @@ def test_lanes_split_substeps_bit_for_bit(tmp_path):
 @pytest.mark.parametrize("preset", ["default", "thesis"])
 def test_lanes_with_libmvec_stay_within_1e_12_of_each_quantity(preset):
     h = _pair(64, 400, True, preset=preset, randomization=True)
+    _within_1e_12(h)
+
+
+@pytest.mark.skipif(not vm.AVAILABLE, reason="libmvec's AVX2 functions are not available here")
+def test_lanes_with_libmvec_in_the_ppo_env():
+    _within_1e_12(_pair(64, 200, True, **PPO_ENV))
+
+
+def _within_1e_12(h):
     Xa, Xb = h["Xa"][:, :, :K.N_STATE], h["Xb"][:, :, :K.N_STATE]
     scale = np.max(np.abs(Xa), axis=(0, 1))
     rel = np.max(np.abs(Xa - Xb), axis=(0, 1)) / np.where(scale > 0, scale, 1.0)
@@ -174,15 +192,17 @@ def test_vecmath_scalar_path_is_libm_and_vector_path_within_4_ulp(name, fn, ref,
 @pytest.mark.slow
 @pytest.mark.skipif(not vm.AVAILABLE, reason="libmvec's AVX2 functions are not available here")
 def test_lane_stages_compile_to_packed_avx2(tmp_path):
-    # a fresh compile (numba keeps no assembly for functions loaded from its cache)
+    # a fresh compile of the two stages alone (numba keeps no assembly for functions loaded from
+    # its cache), on the default finger with relaxation, Eyring dashpots and Coriolis terms
     code = textwrap.dedent("""
-        import re, numpy as np, gymnasium as gym, sma_grip_env
-        from sma_grip_env.envs import kernel as K, lanes as L
-        venv = gym.make_vec("sma_grip_env:SMAGrip-v0", num_envs=40, vectorization_mode="vector_entry_point")
-        venv.reset(seed=0)
-        u = venv.unwrapped
-        u._buf.X[:, K.X_ACTION] = 1.0
-        L.env_step_lanes(u._core.shared, u._Pe, u._buf.X, u._buf.XI, u._buf.obs, True)
+        import re, numpy as np
+        from sma_grip_env.params.presets import load_preset
+        from sma_grip_env.physics import finger as fg
+        from sma_grip_env.envs import lanes as L
+        fm = fg.scalar_model(fg.build_finger_model(load_preset("default").params.finger))
+        S = np.zeros(L.N_ROWS * L.LANES)
+        L._stage1(S, 0.005, 0.0085, fm, True, True, True)
+        L._stage2(S, 0.005, fm, True, True, True)
         for f in (L._stage1, L._stage2):
             asm = f.inspect_asm(f.signatures[0])
             print(f.__name__, len(re.findall(r"\\bv(?:mul|add|sub|div)pd\\b[^\\n]*ymm", asm)))

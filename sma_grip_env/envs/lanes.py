@@ -22,8 +22,10 @@ kernel's split steps (:func:`sma_grip_env.system.finger_substep_1`) from its sav
 The per-env parts are the scalar kernel's functions; the lane parts call the same leaf
 equations in the same order, so with ``vector=False`` (the scalar libm in pass 2) the
 results are the scalar kernel's bit for bit, and with libmvec they differ by its few ulp per
-transcendental (tests/test_lanes.py measures both). Steps the lanes do not cover — another
-integrator, the quasi-static scene, ``action_repeat > 1`` — run the scalar kernel's env step.
+transcendental (tests/test_lanes.py measures both). With ``action_repeat > 1`` the block runs
+its physics steps in turn, an env whose episode ends inside the decision stopping there (its
+row keeps that step's values; the others go on). Steps the lanes do not cover — another
+integrator, the quasi-static scene — run the scalar kernel's env step.
 """
 
 from __future__ import annotations
@@ -42,7 +44,8 @@ from ..physics import vecmath as vm
 from ..physics._jit import njit, njit_inline, njit_parallel, prange
 from . import task as tk
 from .kernel import (BAD_ACTION, NON_FINITE, OK, X_ACTION, X_OUT, X_Q, X_T, X_XI, _actions_finite, _env_params,
-                     _env_step_one, _excursion, _shared_params, after_physics_from_1, ends_1, finish_1, put_physics_1)
+                     _env_step_one, _excursion, _shared_params, after_physics_from_1, ends_1, finish_1, put_physics_1,
+                     X_BOOK)
 
 # A lane loop reads and writes dozens of rows; LLVM's loop vectorizer checks at run time that
 # they do not overlap, and by default gives up beyond 8 such checks ("too many memory checks
@@ -106,9 +109,9 @@ N_ROWS = R_TF + 3
 
 @njit_inline
 def lanes_apply(stp):
-    """Whether the lanes cover a step of these switches (ROS2, a dynamic finger, one physics
-    step per env step); else :func:`env_step_lanes` runs the scalar env step."""
-    return stp.integrator == Integrator.ros2 and stp.finger_dynamics and stp.action_repeat == 1
+    """Whether the lanes cover a step of these switches (ROS2 and a dynamic finger); else
+    :func:`env_step_lanes` runs the scalar env step."""
+    return stp.integrator == Integrator.ros2 and stp.finger_dynamics
 
 
 @njit_inline
@@ -351,105 +354,148 @@ def _lanes(lo, hi, Pe, X, XI, obs, fm, fo, tkk, stp, vector):
         for r in range(ny):
             S[_a(R_Y + r, j)] = x[X_Q + r]
         S[_a(R_XA, j)] = x[X_XI]
+    live = np.ones(n, dtype=np.bool_)     # still inside its env step (action_repeat physics steps)
+    CUR0 = np.empty(n)
+    reward = np.zeros(n)
+    payback = np.zeros(n)
+    cost = np.zeros(n)
+    cycle_done = np.zeros(n, dtype=np.bool_)
+    truncated = np.zeros(n, dtype=np.bool_)
+    Fend = np.zeros(n)
     for j in range(n):
         x = X[lo + j]
         T[j] = x[X_T]
-        T0[j] = x[X_T]
-        EX0[j] = _excursion(x, fm.r_m)
-        cur = tk.current_1(x[X_ACTION], tkk)
-        CUR[j] = 0.0 if stp.release_interlock and not tk.grip_command_1(XI[lo + j, tk.I_PHASE]) else cur
-    for k in range(stp.n_substeps):
-        # 1. per env: the stress shift's tendon force (ROS2's first stage's), the thermal sub-step
-        # (the Churchill-Chu coefficients of the enthalpy step over the block)
-        for j in range(LANES):
-            S[_a(R_TXI, j)] = S[_a(R_XA, j)]
-        _tendon(S, R_Y, fm, fo)  # at (y, xa): the stress shift's force and ROS2's first stage's
-        for j in range(LANES):
-            ca, cb, d = 1.0, 1.0, 1.0
-            if j < n:
-                thr, kinr = _env_params(Pe, lo + j if per_env else 0)
-                _, _, SA[j], SM[j] = sy.stress_shift_from_1(kinr, 0, sy.shifts_1(kinr, 0), (
-                    S[_a(R_FR, j)], S[_a(R_FR + 1, j)], S[_a(R_FR + 2, j)], S[_a(R_FR + 3, j)]))
-                CC[j] = not stp.linear_thermal and thr.convection == thermal.Convection.churchill_chu
+        CUR0[j] = tk.current_1(x[X_ACTION], tkk)
+    status = OK
+    for rep in range(stp.action_repeat):
+        # (one physics step of dt_s for every env still in its step; kernel._env_step_one's loop)
+        for j in range(n):
+            if not live[j]:  # (its step ended: its rows keep their last physics step's values)
+                continue
+            x = X[lo + j]
+            T0[j] = x[X_T]
+            EX0[j] = _excursion(x, fm.r_m)
+            J[j] = 0.0
+            CUR[j] = 0.0 if stp.release_interlock and not tk.grip_command_1(XI[lo + j, tk.I_PHASE]) else CUR0[j]
+        for k in range(stp.n_substeps):
+            # 1. per env: the stress shift's tendon force (ROS2's first stage's), the thermal sub-step
+            # (the Churchill-Chu coefficients of the enthalpy step over the block)
+            for j in range(LANES):
+                S[_a(R_TXI, j)] = S[_a(R_XA, j)]
+            _tendon(S, R_Y, fm, fo)  # at (y, xa): the stress shift's force and ROS2's first stage's
+            for j in range(LANES):
+                ca, cb, d = 1.0, 1.0, 1.0
+                if j < n:
+                    thr, kinr = _env_params(Pe, lo + j if per_env else 0)
+                    _, _, SA[j], SM[j] = sy.stress_shift_from_1(kinr, 0, sy.shifts_1(kinr, 0), (
+                        S[_a(R_FR, j)], S[_a(R_FR + 1, j)], S[_a(R_FR + 2, j)], S[_a(R_FR + 3, j)]))
+                    CC[j] = not stp.linear_thermal and thr.convection == thermal.Convection.churchill_chu
+                    if CC[j]:
+                        ca, cb = thermal.churchill_chu_logs_1(T[j], thr.T_amb_K[0], thr.d_m[0])
+                        d = thr.d_m[0]
+                S[_a(R_CA, j)], S[_a(R_CB, j)], S[_a(R_D, j)] = ca, cb, d
+            _churchill_chu(S, vector)
+            for j in range(n):  # the enthalpy step's predictor, with G at its start
                 if CC[j]:
-                    ca, cb = thermal.churchill_chu_logs_1(T[j], thr.T_amb_K[0], thr.d_m[0])
-                    d = thr.d_m[0]
-            S[_a(R_CA, j)], S[_a(R_CB, j)], S[_a(R_D, j)] = ca, cb, d
-        _churchill_chu(S, vector)
-        for j in range(n):  # the enthalpy step's predictor, with G at its start
-            if CC[j]:
+                    thr, kinr = _env_params(Pe, lo + j if per_env else 0)
+                    xa = S[_a(R_XA, j)]
+                    G0[j] = thermal.conductance_from_1(thr, 0, T[j], S[_a(R_H, j)])
+                    Tp, XP[j] = thermal.enthalpy_predictor_1(thr, kinr, 0, T[j], xa, h, SA[j], SM[j],
+                                                             CUR[j] * CUR[j] * thermal.resistance_1(thr, 0, xa), G0[j])
+                    TM[j] = 0.5 * (T[j] + Tp)
+                    S[_a(R_CA, j)], S[_a(R_CB, j)] = thermal.churchill_chu_logs_1(TM[j], thr.T_amb_K[0], thr.d_m[0])
+            _churchill_chu(S, vector)
+            any_split = False
+            for j in range(n):  # the corrector, with P and G at the midpoint (else the scalar sub-step)
                 thr, kinr = _env_params(Pe, lo + j if per_env else 0)
                 xa = S[_a(R_XA, j)]
-                G0[j] = thermal.conductance_from_1(thr, 0, T[j], S[_a(R_H, j)])
-                Tp, XP[j] = thermal.enthalpy_predictor_1(thr, kinr, 0, T[j], xa, h, SA[j], SM[j],
-                                                         CUR[j] * CUR[j] * thermal.resistance_1(thr, 0, xa), G0[j])
-                TM[j] = 0.5 * (T[j] + Tp)
-                S[_a(R_CA, j)], S[_a(R_CB, j)] = thermal.churchill_chu_logs_1(TM[j], thr.T_amb_K[0], thr.d_m[0])
-        _churchill_chu(S, vector)
-        any_split = False
-        for j in range(n):  # the corrector, with P and G at the midpoint (else the scalar sub-step)
-            thr, kinr = _env_params(Pe, lo + j if per_env else 0)
-            xa = S[_a(R_XA, j)]
-            i = CUR[j]
-            if CC[j]:
-                T1, x1, dJ, _, _, Gm = thermal.enthalpy_corrector_1(
-                    thr, kinr, 0, T[j], xa, h, SA[j], SM[j], i * i * thermal.resistance_1(thr, 0, 0.5 * (xa + XP[j])),
-                    thermal.conductance_from_1(thr, 0, TM[j], S[_a(R_H, j)]), G0[j])
-                if not (0.5 * h * Gm <= thr.heat_capacity_J_K[0]):  # enthalpy_step_1 splits this step
-                    T1, x1, dJ, _, _ = thermal.enthalpy_step_1(thr, kinr, 0, T[j], xa, i, h, SA[j], SM[j])
-            else:
-                T1, x1, dJ, _, _ = thermal.substep_1(thr, kinr, 0, T[j], xa, i, h, SA[j], SM[j], stp.linear_thermal)
-            J[j] += dJ
-            T[j] = T1
-            S[_a(R_XB, j)] = x1
-            split[j] = not (abs(x1 - xa) <= sy.XI_SPLIT)
-            if split[j]:
-                any_split = True
-                for r in range(9):
-                    SAVE[j, r] = S[_a(R_Y + r, j)]
-        for j in range(n, LANES):
-            S[_a(R_XB, j)] = S[_a(R_XA, j)]
-        # 2.-3. ROS2's first stage
-        _transcendentals(S, R_Y, fm, eyring, vector)
-        _stage1(S, h, gh, fm, stp.coriolis, relax, eyring)
-        # 4. the tendon force at the second stage's point (t + h: xi as finger_rhs_into computes it)
-        t, ta = k * h, k * h
-        for j in range(LANES):
-            xa, xb = S[_a(R_XA, j)], S[_a(R_XB, j)]
-            S[_a(R_TXI, j)] = xa + ((t + h) - ta) / h * (xb - xa)
-        _tendon(S, R_YS, fm, fo)
-        _transcendentals(S, R_YS, fm, eyring, vector)
-        # 5. the second stage and update
-        _stage2(S, h, fm, stp.coriolis, relax, eyring)
-        if any_split:  # the scalar kernel's split steps, from the saved state
-            for j in range(n):
+                i = CUR[j]
+                if CC[j]:
+                    T1, x1, dJ, _, _, Gm = thermal.enthalpy_corrector_1(
+                        thr, kinr, 0, T[j], xa, h, SA[j], SM[j],
+                        i * i * thermal.resistance_1(thr, 0, 0.5 * (xa + XP[j])),
+                        thermal.conductance_from_1(thr, 0, TM[j], S[_a(R_H, j)]), G0[j])
+                    if not (0.5 * h * Gm <= thr.heat_capacity_J_K[0]):  # enthalpy_step_1 splits this step
+                        T1, x1, dJ, _, _ = thermal.enthalpy_step_1(thr, kinr, 0, T[j], xa, i, h, SA[j], SM[j])
+                else:
+                    T1, x1, dJ, _, _ = thermal.substep_1(thr, kinr, 0, T[j], xa, i, h, SA[j], SM[j], stp.linear_thermal)
+                J[j] += dJ
+                T[j] = T1
+                S[_a(R_XB, j)] = x1
+                split[j] = not (abs(x1 - xa) <= sy.XI_SPLIT)
                 if split[j]:
-                    for r in range(ny):
-                        ysplit[r] = SAVE[j, r]
-                    sy.finger_substep_1(stp.integrator, k, h, ysplit, S[_a(R_XA, j)], S[_a(R_XB, j)], fm, fo,
-                                       stp.coriolis, relax, work, False, (0.0, 0.0, 0.0, 0.0))
-                    for r in range(ny):
-                        S[_a(R_Y + r, j)] = ysplit[r]
+                    any_split = True
+                    for r in range(9):
+                        SAVE[j, r] = S[_a(R_Y + r, j)]
+            for j in range(n, LANES):
+                S[_a(R_XB, j)] = S[_a(R_XA, j)]
+            # 2.-3. ROS2's first stage
+            _transcendentals(S, R_Y, fm, eyring, vector)
+            _stage1(S, h, gh, fm, stp.coriolis, relax, eyring)
+            # 4. the tendon force at the second stage's point (t + h: xi as finger_rhs_into computes it)
+            t, ta = k * h, k * h
+            for j in range(LANES):
+                xa, xb = S[_a(R_XA, j)], S[_a(R_XB, j)]
+                S[_a(R_TXI, j)] = xa + ((t + h) - ta) / h * (xb - xa)
+            _tendon(S, R_YS, fm, fo)
+            _transcendentals(S, R_YS, fm, eyring, vector)
+            # 5. the second stage and update
+            _stage2(S, h, fm, stp.coriolis, relax, eyring)
+            if any_split:  # the scalar kernel's split steps, from the saved state
+                for j in range(n):
+                    if split[j]:
+                        for r in range(ny):
+                            ysplit[r] = SAVE[j, r]
+                        sy.finger_substep_1(stp.integrator, k, h, ysplit, S[_a(R_XA, j)], S[_a(R_XB, j)], fm, fo,
+                                           stp.coriolis, relax, work, False, (0.0, 0.0, 0.0, 0.0))
+                        for r in range(ny):
+                            S[_a(R_Y + r, j)] = ysplit[r]
+            for j in range(LANES):
+                S[_a(R_XA, j)] = S[_a(R_XB, j)]
         for j in range(LANES):
-            S[_a(R_XA, j)] = S[_a(R_XB, j)]
-    for j in range(LANES):
-        S[_a(R_TXI, j)] = S[_a(R_XA, j)]
-    _tendon(S, R_Y, fm, fo)  # the force after the step (after_physics_1's)
-    status = OK
+            S[_a(R_TXI, j)] = S[_a(R_XA, j)]
+        _tendon(S, R_Y, fm, fo)  # the force after the step (after_physics_1's)
+        any_live = False
+        for j in range(n):
+            if not live[j]:
+                continue
+            e = lo + j
+            x = X[e]
+            bi = XI[e]
+            o = x[X_OUT:]
+            for r in range(ny):
+                x[X_Q + r] = S[_a(R_Y + r, j)]
+            put_physics_1(x, T[j], S[_a(R_XA, j)], relax)
+            finite, ex, F = after_physics_from_1(x, bi, T0[j], EX0[j], T[j], _excursion(x, fm.r_m), S[_a(R_FR, j)],
+                                                 J[j], tkk, o)
+            Fend[j] = F
+            if not finite:
+                status = NON_FINITE
+            reward[j] += o[tk.O_REWARD]
+            cost[j] += o[tk.O_COST]
+            cycle_done[j] = cycle_done[j] or o[tk.O_CYCLE_DONE] > 0.5
+            terminated, truncated[j] = ends_1(bi, o, tkk)
+            if terminated or truncated[j] or not finite:
+                live[j] = False
+            else:
+                any_live = True
+                if rep < stp.action_repeat - 1 and tkk.reward_shaping_gamma != 1.0:
+                    # the inner step's phi is paid at gamma = 1: shaping telescopes over the decision
+                    payback[j] += (1.0 - tkk.reward_shaping_gamma) * tk.potential_1(bi[tk.I_PHASE], bi[tk.I_CYCLE],
+                                                                                    ex, x[X_T], tkk)
+        if not any_live:
+            break
     for j in range(n):
         e = lo + j
         x = X[e]
         bi = XI[e]
         o = x[X_OUT:]
-        for r in range(ny):
-            x[X_Q + r] = S[_a(R_Y + r, j)]
-        put_physics_1(x, T[j], S[_a(R_XA, j)], relax)
-        finite, _, F = after_physics_from_1(x, bi, T0[j], EX0[j], T[j], _excursion(x, fm.r_m), S[_a(R_FR, j)],
-                                            J[j], tkk, o)
-        if not finite:
-            status = NON_FINITE
-        _, truncated = ends_1(bi, o, tkk)
-        finish_1(x, bi, o, obs[e], truncated, CUR[j], x[X_T], x[X_XI], F, fm, tkk, stp)
+        if stp.action_repeat > 1:
+            x[X_BOOK + tk.B_EP_RETURN] += payback[j]
+            o[tk.O_REWARD] = reward[j] + payback[j]
+            o[tk.O_COST] = cost[j]
+            o[tk.O_CYCLE_DONE] = 1.0 if cycle_done[j] else 0.0
+        finish_1(x, bi, o, obs[e], truncated[j], CUR[j], x[X_T], x[X_XI], Fend[j], fm, tkk, stp)
     return status
 
 

@@ -17,8 +17,7 @@ transcendentals come from glibc's vector math library: a sub-env then follows th
 to ~1e-13 of each quantity (a few ulp per transcendental), not bit for bit, and the same
 sub-env gives the same numbers in any batch of 32 or more, threaded or not.
 ``SMA_GRIP_VECTOR_MATH=0`` (set before the import) keeps the scalar libm: bit for bit the
-single env again. Steps with ``action_repeat > 1``, the quasi-static scene or another
-integrator than ROS2 run env by env.
+single env again. The quasi-static scene and integrators other than ROS2 run env by env.
 
 Threads: ``parallel=True`` (opt-in) spreads the envs over numba's threads
 (``NUMBA_NUM_THREADS``) with the same per-env function; the results are identical to the
