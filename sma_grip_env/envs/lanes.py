@@ -4,23 +4,28 @@
 env's. Here (:func:`env_step_lanes`) the batch runs in lock-step through each physics
 sub-step, in passes over all envs (docs/model.md §5.1, §5.3; docs/benchmarks.md "Lanes"):
 
-1. per env (scalar, branching): the stress shift's tendon force and the thermal sub-step
-   (:func:`sma_grip_env.system.thermal_substep_1`), which also gives ROS2's first stage its
-   tendon force;
-2. the links' cosines and sines and the Eyring dashpots' ``expm1`` for the whole block
+1. the tendon force at (y, xi) for the block — the stress shift's and ROS2's first stage's —
+   by the series-compliance solve in lock-step (:func:`_tendon`: each env iterates
+   :func:`sma_grip_env.physics.tendon.tendon_iterate_1` to its own stop);
+2. the thermal sub-step: the enthalpy step's two Churchill-Chu coefficients for the block
+   (:func:`_churchill_chu`, the law's pieces with libmvec's log / exp / log1p between them),
+   its predictor and corrector solves per env (the scalar kernel's functions; any other
+   thermal law per env as :func:`sma_grip_env.physics.thermal.substep_1`);
+3. the links' cosines and sines and the Eyring dashpots' ``expm1`` for the whole block
    (:mod:`sma_grip_env.physics.vecmath`: libmvec, four envs per instruction);
-3. per lane, in structure-of-arrays rows: the shared terms, f, f_t, the Jacobian blocks, the
+4. per lane, in structure-of-arrays rows: the shared terms, f, f_t, the Jacobian blocks, the
    W factor and the first stage (:func:`sma_grip_env.physics.dynamics.rhs_t`,
    :func:`~sma_grip_env.physics.dynamics.dfdt_t`, ``finger_w_factor``, ``finger_w_solve_t``,
    :func:`sma_grip_env.integrators.fixed_step.ros2_stage1_t`): the same leaves as the scalar
-   kernel, on values;
-4. per env: the tendon force at the second stage's point; then 2. again there;
-5. per lane: the second stage and the update.
+   kernel, on values, compiled to packed AVX2 arithmetic;
+5. the tendon force at the second stage's point (as in 1.), 3. again there, then per lane the
+   second stage and the update; after the last sub-step 1. once more for the force the
+   bookkeeping reads.
 
 An env whose wire transforms by more than ``XI_SPLIT`` in a sub-step takes the scalar
 kernel's split steps (:func:`sma_grip_env.system.finger_substep_1`) from its saved state.
 The per-env parts are the scalar kernel's functions; the lane parts call the same leaf
-equations in the same order, so with ``vector=False`` (the scalar libm in pass 2) the
+equations in the same order, so with ``vector=False`` (the scalar libm in passes 2 and 3) the
 results are the scalar kernel's bit for bit, and with libmvec they differ by its few ulp per
 transcendental (tests/test_lanes.py measures both). With ``action_repeat > 1`` the block runs
 its physics steps in turn, an env whose episode ends inside the decision stopping there (its
