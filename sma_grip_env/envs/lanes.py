@@ -41,6 +41,7 @@ import numpy as np
 from .. import system as sy
 from ..integrators import Integrator
 from ..integrators.fixed_step import ROS2_GAMMA, ros2_k2_t, ros2_point_t, ros2_stage1_t, ros2_update_t
+from ..physics import coil
 from ..physics import dynamics as dyn
 from ..physics import finger as fg
 from ..physics import tendon as td
@@ -109,7 +110,14 @@ R_TACT = R_TTOL + 1
 R_TEX = R_TACT + 1
 R_TLIVE = R_TEX + 1
 R_TF = R_TLIVE + 1  # 3 rows: F, dF/d(delta), dF/d(xi) of the coil law
-N_ROWS = R_TF + 3
+# the coil law's evaluation at a row of stretches (_law): the iteration's point, the martensite
+# table's segment there, the table's values at its ends, the law (F, dF/d(delta), dF/d(xi))
+R_TP = R_TF + 3
+R_TJ = R_TP + 1
+R_TT0 = R_TJ + 1
+R_TT1 = R_TT0 + 1
+R_TL = R_TT1 + 1
+N_ROWS = R_TL + 3
 
 
 @njit_inline
@@ -229,18 +237,22 @@ def _churchill_chu(S, vector):
 def _tendon(S, r_y, fm, fo):
     """:func:`sma_grip_env.physics.tendon.tendon_1` of every lane at the link angles in rows
     r_y..r_y+2 and xi in row R_TXI, into rows R_FR..: the same solve in lock-step — each lane
-    iterates :func:`~sma_grip_env.physics.tendon.tendon_iterate_1` until its own stop, the
-    lanes that stopped carry their values through the block's remaining iterations unchanged."""
+    iterates :func:`~sma_grip_env.physics.tendon.tendon_iterate_1`'s pieces until its own stop,
+    the lanes that stopped carry their values through the block's remaining iterations
+    unchanged; the coil's law at each iteration's points by :func:`_law`."""
     c = fo.tendon_compliance_m_N
     for j0 in range(LANES):
         j = np.uint64(j0)
         q0, q1, q2 = S[_a(r_y, j)], S[_a(r_y + 1, j)], S[_a(r_y + 2, j)]
-        u = fo.delta0_m - fg.excursion_1(q0, q1 - q0, q2 - q1, fm.r_m)
-        xi = S[_a(R_TXI, j)]
-        F, kd, kx = td.tendon_force_1(u, xi, fo)
+        S[_a(R_TU, j)] = fo.delta0_m - fg.excursion_1(q0, q1 - q0, q2 - q1, fm.r_m)
+    _law(S, R_TU, fo)
+    for j0 in range(LANES):
+        j = np.uint64(j0)
+        u = S[_a(R_TU, j)]
+        F, kd, kx = S[_a(R_TL, j)], S[_a(R_TL + 1, j)], S[_a(R_TL + 2, j)]
         lo, hi, d, tol = td.tendon_bracket_1(u, c, F, kd)
         live = c != 0.0 and F > 0.0
-        S[_a(R_TU, j)], S[_a(R_TLO, j)], S[_a(R_THI, j)], S[_a(R_TD, j)], S[_a(R_TTOL, j)] = u, lo, hi, d, tol
+        S[_a(R_TLO, j)], S[_a(R_THI, j)], S[_a(R_TD, j)], S[_a(R_TTOL, j)] = lo, hi, d, tol
         S[_a(R_TLIVE, j)] = 1.0 if live else 0.0
         S[_a(R_TACT, j)] = 1.0 if live else 0.0
         S[_a(R_TEX, j)] = 0.0
@@ -252,18 +264,36 @@ def _tendon(S, r_y, fm, fo):
         S[_a(R_FR + 3, j)] = u
     if c == 0.0:
         return
-    # the iterations with the force law known in each copy of the loop (no branch on it inside)
-    if fo.model == td.ForceLaw.two_state:
-        _tendon_iterations(S, c, fo)
-    else:
-        _tendon_iterations(S, c, fo)
+    for _ in range(td.TENDON_SOLVE_MAX_ITER):
+        for j0 in range(LANES):
+            j = np.uint64(j0)
+            S[_a(R_TP, j)] = td.tendon_point_1(S[_a(R_TD, j)], S[_a(R_TLO, j)], S[_a(R_THI, j)])
+        _law(S, R_TP, fo)
+        n_act = 0
+        for j0 in range(LANES):
+            j = np.uint64(j0)
+            act = S[_a(R_TACT, j)] > 0.0
+            d, lo, hi, exact, stop = td.tendon_advance_1(S[_a(R_TP, j)], S[_a(R_TLO, j)], S[_a(R_THI, j)],
+                                                         S[_a(R_TU, j)], c, S[_a(R_TTOL, j)], S[_a(R_TL, j)],
+                                                         S[_a(R_TL + 1, j)])
+            S[_a(R_TD, j)] = d if act else S[_a(R_TD, j)]
+            S[_a(R_TLO, j)] = lo if act else S[_a(R_TLO, j)]
+            S[_a(R_THI, j)] = hi if act else S[_a(R_THI, j)]
+            S[_a(R_TF, j)] = S[_a(R_TL, j)] if act else S[_a(R_TF, j)]
+            S[_a(R_TF + 1, j)] = S[_a(R_TL + 1, j)] if act else S[_a(R_TF + 1, j)]
+            S[_a(R_TF + 2, j)] = S[_a(R_TL + 2, j)] if act else S[_a(R_TF + 2, j)]
+            S[_a(R_TEX, j)] = (1.0 if exact else 0.0) if act else S[_a(R_TEX, j)]
+            go = act and not stop
+            S[_a(R_TACT, j)] = 1.0 if go else 0.0
+            n_act += 1 if go else 0
+        if n_act == 0:
+            break
+    _law(S, R_TD, fo)
     for j0 in range(LANES):
         j = np.uint64(j0)
-        d = S[_a(R_TD, j)]
-        F, kd, kx = td.tendon_force_1(d, S[_a(R_TXI, j)], fo)
         exact = S[_a(R_TEX, j)] > 0.0
-        F, dF, dFx, d = td.tendon_result_1(F if not exact else S[_a(R_TF, j)], kd if not exact else S[_a(R_TF + 1, j)],
-                                           kx if not exact else S[_a(R_TF + 2, j)], d, c)
+        r = R_TF if exact else R_TL
+        F, dF, dFx, d = td.tendon_result_1(S[_a(r, j)], S[_a(r + 1, j)], S[_a(r + 2, j)], S[_a(R_TD, j)], c)
         live = S[_a(R_TLIVE, j)] > 0.0
         S[_a(R_FR, j)] = F if live else S[_a(R_FR, j)]
         S[_a(R_FR + 1, j)] = dF if live else S[_a(R_FR + 1, j)]
@@ -271,28 +301,26 @@ def _tendon(S, r_y, fm, fo):
         S[_a(R_FR + 3, j)] = d if live else S[_a(R_FR + 3, j)]
 
 
-@njit_inline
-def _tendon_iterations(S, c, fo):
-    for _ in range(td.TENDON_SOLVE_MAX_ITER):
-        n_act = 0
+@njit
+def _law(S, r_d, fo):
+    """:func:`sma_grip_env.physics.tendon.tendon_force_1` of every lane at the coil stretch in
+    row r_d and xi in row R_TXI, into rows R_TL..R_TL+2, in three loops: the martensite table's
+    segments (packed), the table's reads, the law's arithmetic (packed; LLVM packs neither loop
+    with the reads inside, as it cannot rule out that they alias the stores to S)."""
+    if fo.model == td.ForceLaw.two_state:
+        st, sp, table = fo.table_start_m, fo.table_step_m, fo.table_N
+        n = table.shape[0]
         for j0 in range(LANES):
             j = np.uint64(j0)
-            act = S[_a(R_TACT, j)] > 0.0
-            d, lo, hi, F, kd, kx, exact, stop = td.tendon_iterate_1(
-                S[_a(R_TD, j)], S[_a(R_TLO, j)], S[_a(R_THI, j)], S[_a(R_TU, j)], c, S[_a(R_TTOL, j)],
-                S[_a(R_TXI, j)], fo)
-            S[_a(R_TD, j)] = d if act else S[_a(R_TD, j)]
-            S[_a(R_TLO, j)] = lo if act else S[_a(R_TLO, j)]
-            S[_a(R_THI, j)] = hi if act else S[_a(R_THI, j)]
-            S[_a(R_TF, j)] = F if act else S[_a(R_TF, j)]
-            S[_a(R_TF + 1, j)] = kd if act else S[_a(R_TF + 1, j)]
-            S[_a(R_TF + 2, j)] = kx if act else S[_a(R_TF + 2, j)]
-            S[_a(R_TEX, j)] = (1.0 if exact else 0.0) if act else S[_a(R_TEX, j)]
-            go = act and not stop
-            S[_a(R_TACT, j)] = 1.0 if go else 0.0
-            n_act += 1 if go else 0
-        if n_act == 0:
-            break
+            S[_a(R_TJ, j)] = coil.table_segment_1(S[_a(r_d, j)], st, sp, n)
+        for j0 in range(LANES):
+            j = np.uint64(j0)
+            k = int(S[_a(R_TJ, j)])
+            S[_a(R_TT0, j)], S[_a(R_TT1, j)] = table[k], table[k + 1]
+    for j0 in range(LANES):
+        j = np.uint64(j0)
+        S[_a(R_TL, j)], S[_a(R_TL + 1, j)], S[_a(R_TL + 2, j)] = td.tendon_force_segment_1(
+            S[_a(r_d, j)], S[_a(R_TXI, j)], fo, S[_a(R_TJ, j)], S[_a(R_TT0, j)], S[_a(R_TT1, j)])
 
 
 @njit

@@ -22,8 +22,6 @@ austenite line is the ``gamma_L = 0`` (or ``xi_d = 0``) case of the martensite l
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from ._jit import njit_inline, vectorize
@@ -45,6 +43,8 @@ __all__ = [
     "thesis_force_1",
     "two_state_force_1",
     "table_force_1",
+    "table_segment_1",
+    "table_segment_force_1",
 ]
 
 _BISECTION_STEPS = 60  # halves [0, 1] to 2**-60 < 1e-18: below float64 resolution of xi_d
@@ -220,16 +220,32 @@ def cho_martensite_force_N(delta_m, d_m, D_m, n, alpha_i_rad, G_M_Pa, nu, gamma_
 def table_force_1(delta, grid0, dgrid, table):
     """Force of a curve tabulated on the uniform grid grid0 + j dgrid, by linear
     interpolation (extrapolating the end segments); returns (F, dF/d(delta))."""
+    j = int(table_segment_1(delta, grid0, dgrid, table.shape[0]))
+    return table_segment_force_1(delta, grid0, dgrid, j, table[j], table[j + 1])
+
+
+# table_force_1 in its two pieces around the table's reads: the lane kernel (envs.lanes) finds
+# the segments of a block, reads the table, then interpolates, the two pieces' loops packed
+@njit_inline
+def table_segment_1(delta, grid0, dgrid, n):
+    """Index j of the segment [grid0 + j dgrid, grid0 + (j + 1) dgrid] of ``n`` table values
+    that interpolates at delta, as a float (an integer in [0, n - 2]): the end segments
+    extrapolate, a NaN stretch takes the first (its force is NaN all the same). Clamped as a
+    float, so that the integer conversion only sees a small value (every finite delta gets its
+    segment, none of the conversion's out-of-range cases) and the loop over lanes packs."""
     u = (delta - grid0) / dgrid
-    n = table.shape[0]
-    # the segment, clamped to the table's ends (u clamped first, so that only a small float
-    # reaches the integer conversion: the same segment for every finite u, none of the
-    # conversion's out-of-range cases, and branch-free for a loop over packed lanes); a NaN
-    # stretch takes the first segment (its force is NaN all the same)
     uc = min(max(u, -1.0), n - 1.0) if u == u else 0.0
-    j = min(max(int(math.floor(uc)), 0), n - 2)
-    slope = (table[j + 1] - table[j]) / dgrid
-    return table[j] + (delta - grid0 - j * dgrid) * slope, slope
+    j = np.floor(uc)
+    j = j if j > 0.0 else 0.0         # (also turns floor(-0.0) into +0.0: j is the integer's value)
+    return j if j < n - 2.0 else n - 2.0
+
+
+@njit_inline
+def table_segment_force_1(delta, grid0, dgrid, j, t0, t1):
+    """The interpolation of :func:`table_force_1` on segment j from its end values t0, t1:
+    (F, dF/d(delta))."""
+    slope = (t1 - t0) / dgrid
+    return t0 + (delta - grid0 - j * dgrid) * slope, slope
 
 
 @njit_inline

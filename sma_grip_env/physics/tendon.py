@@ -81,6 +81,17 @@ def tendon_force_1(delta, xi, fo):
     return coil.two_state_force_1(delta, xi, fo.k_N_m, Fm, slope)
 
 
+@njit_inline
+def tendon_force_segment_1(delta, xi, fo, j, t0, t1):
+    """:func:`tendon_force_1` with the martensite table's segment j at delta and its end values
+    t0, t1 given (:func:`coil.table_segment_1`; ignored by the thesis law): the law's
+    arithmetic without the table's reads, for a loop over lanes (envs.lanes)."""
+    if fo.model == ForceLaw.thesis:
+        return coil.thesis_force_1(delta, xi, fo.k_N_m, fo.delta_max_m)
+    Fm, slope = coil.table_segment_force_1(delta, fo.table_start_m, fo.table_step_m, j, t0, t1)
+    return coil.two_state_force_1(delta, xi, fo.k_N_m, Fm, slope)
+
+
 TENDON_SOLVE_MAX_ITER = 100
 
 
@@ -135,18 +146,34 @@ def tendon_iterate_1(d, lo, hi, u, c, tol, xi, fo):
     """One iteration of the safeguarded Newton solve of :func:`tendon_1`: returns (d, lo, hi, F,
     kd, kx, exact, stop) — the next point (the same d when exact), the bracket, the law at the
     point it evaluated, whether that point is the root exactly and whether the solve stops."""
-    if not (lo < d < hi):              # strictly inside, else bisect (a Newton step onto an
-        d = 0.5 * (lo + hi)            # end of the bracket can cycle between the ends)
+    d = tendon_point_1(d, lo, hi)
     F, kd, kx = tendon_force_1(d, xi, fo)
+    d, lo, hi, exact, stop = tendon_advance_1(d, lo, hi, u, c, tol, F, kd)
+    return d, lo, hi, F, kd, kx, exact, stop
+
+
+# tendon_iterate_1 in its pieces around the law's evaluation (the lane kernel evaluates the law
+# of a block between them)
+@njit_inline
+def tendon_point_1(d, lo, hi):
+    """The point an iteration evaluates: the Newton point d when strictly inside the bracket,
+    else its midpoint (a Newton step onto an end of the bracket can cycle between the ends)."""
+    return d if lo < d < hi else 0.5 * (lo + hi)
+
+
+@njit_inline
+def tendon_advance_1(d, lo, hi, u, c, tol, F, kd):
+    """The rest of the iteration from the law (F, its slope kd) at the point d: (the next
+    point — d itself when d is the root exactly —, lo, hi, exact, stop)."""
     phi = d + c * F - u
     if phi == 0.0:                     # F, kd, kx are the law's at this d already
-        return d, lo, hi, F, kd, kx, True, True   # (~3/4 of the solves along an episode end here)
+        return d, lo, hi, True, True   # (~3/4 of the solves along an episode end here)
     if phi > 0.0:
         hi = d
     else:
         lo = d
     step = phi / (1.0 + c * kd)
-    return d - step, lo, hi, F, kd, kx, False, abs(step) <= tol or hi - lo <= tol
+    return d - step, lo, hi, False, abs(step) <= tol or hi - lo <= tol
 
 
 @njit_inline
