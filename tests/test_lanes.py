@@ -170,10 +170,11 @@ def test_vector_env_steps_lanes_from_min_envs():
 # ------------------------------------------------------------------ vecmath
 _FUNCS = [("cos", lambda x, o, v: vm.cos_sin_into(x, o, np.empty_like(o), v), math.cos, (-4.0, 4.0)),
           ("sin", lambda x, o, v: vm.cos_sin_into(x, np.empty_like(o), o, v), math.sin, (-4.0, 4.0)),
-          ("expm1|x|", vm.expm1_abs_into, lambda t: math.expm1(abs(t)), (-30.0, 30.0)),
-          ("exp", vm.exp_into, math.exp, (-30.0, 30.0)),
-          ("log", vm.log_into, math.log, (1e-6, 1e3)),
-          ("log1p", vm.log1p_into, math.log1p, (0.0, 10.0))]
+          ("expm1|x|", lambda x, o, v: vm.map_into(vm.Fn.expm1_abs, x, o, v), lambda t: math.expm1(abs(t)),
+           (-30.0, 30.0)),
+          ("exp", lambda x, o, v: vm.map_into(vm.Fn.exp, x, o, v), math.exp, (-30.0, 30.0)),
+          ("log", lambda x, o, v: vm.map_into(vm.Fn.log, x, o, v), math.log, (1e-6, 1e3)),
+          ("log1p", lambda x, o, v: vm.map_into(vm.Fn.log1p, x, o, v), math.log1p, (0.0, 10.0))]
 
 
 @pytest.mark.parametrize("name,fn,ref,span", _FUNCS, ids=[f[0] for f in _FUNCS])

@@ -9,8 +9,10 @@ sub-step, in passes over all envs (docs/model.md §5.1, §5.3; docs/benchmarks.m
    :func:`sma_grip_env.physics.tendon.tendon_iterate_1` to its own stop);
 2. the thermal sub-step: the enthalpy step's two Churchill-Chu coefficients for the block
    (:func:`_churchill_chu`, the law's pieces with libmvec's log / exp / log1p between them),
-   its predictor and corrector solves per env (the scalar kernel's functions; any other
-   thermal law per env as :func:`sma_grip_env.physics.thermal.substep_1`);
+   its predictor's and corrector's solves for the block (:func:`_enthalpy`: the start and the
+   curves' cosines over the block, then the Newton iterations of the wires that transform,
+   moved together and run in lock-step with their sines and cosines over them alone); any
+   other thermal law per env as :func:`sma_grip_env.physics.thermal.substep_1`;
 3. the links' cosines and sines and the Eyring dashpots' ``expm1`` for the whole block
    (:mod:`sma_grip_env.physics.vecmath`: libmvec, four envs per instruction);
 4. per lane, in structure-of-arrays rows: the shared terms, f, f_t, the Jacobian blocks, the
@@ -35,6 +37,8 @@ integrator, the quasi-static scene — run the scalar kernel's env step.
 
 from __future__ import annotations
 
+import math
+
 import llvmlite.binding as _llvm
 import numpy as np
 
@@ -44,6 +48,7 @@ from ..integrators.fixed_step import ROS2_GAMMA, ros2_k2_t, ros2_point_t, ros2_s
 from ..physics import coil
 from ..physics import dynamics as dyn
 from ..physics import finger as fg
+from ..physics import kinetics as kn
 from ..physics import tendon as td
 from ..physics import thermal
 from ..physics import vecmath as vm
@@ -117,7 +122,30 @@ R_TJ = R_TP + 1
 R_TT0 = R_TJ + 1
 R_TT1 = R_TT0 + 1
 R_TL = R_TT1 + 1
-N_ROWS = R_TL + 3
+# the enthalpy solve's (_enthalpy: physics.thermal._solve_enthalpy_1): its arguments E, C, the
+# latent heat, xi_prev, As, Af, Ms, Mf; whether the lane solves; the result T, xi; the curves'
+# arguments s and then pi s / cos(pi s) of the heating and the cooling curve
+R_NE = R_TL + 3
+R_NC = R_NE + 1
+R_NML = R_NC + 1
+R_NXP = R_NML + 1
+R_NAS = R_NXP + 1   # As, Af, Ms, Mf
+R_NON = R_NAS + 4
+R_NT = R_NON + 1
+R_NX = R_NT + 1
+R_NSH = R_NX + 1
+R_NSC = R_NSH + 1
+R_NPH = R_NSC + 1
+R_NPC = R_NPH + 1
+N_ROWS = R_NPC + 1
+
+# the rows of _enthalpy's compacted Newton iterations (the lanes still solving, in Q): the
+# solve's arguments as in R_NE.., T and the curves, the bracket, the tolerance, whether it still
+# iterates, the residual, the branch slope's (w, s, pi s -> sin), the curves' s and pi s -> cos
+Q_E, Q_C, Q_ML, Q_XP, Q_AS, Q_AF, Q_MS, Q_MF = 0, 1, 2, 3, 4, 5, 6, 7
+Q_T, Q_X, Q_XH, Q_XC, Q_A, Q_B, Q_TOL, Q_ACT = 8, 9, 10, 11, 12, 13, 14, 15
+Q_F, Q_W, Q_SS, Q_SN, Q_SH, Q_SC, Q_PH, Q_PC = 16, 17, 18, 19, 20, 21, 22, 23
+N_Q = 24
 
 
 @njit_inline
@@ -203,7 +231,7 @@ def _transcendentals(S, r_y, fm, eyring, vector):
             S[_a(R_U + 1, j)] = fg.maxwell_flow_u((q1 - q0) - S[_a(r_y + 7, j)], phi)
             S[_a(R_U + 2, j)] = fg.maxwell_flow_u((q2 - q1) - S[_a(r_y + 8, j)], phi)
         for r in range(3):
-            vm.expm1_abs_into(S[_a(R_U + r, 0):_a(R_U + r + 1, 0)], S[_a(R_M + r, 0):_a(R_M + r + 1, 0)], vector)
+            vm.map_into(vm.Fn.expm1_abs, S[_a(R_U + r, 0):_a(R_U + r + 1, 0)], S[_a(R_M + r, 0):_a(R_M + r + 1, 0)], vector)
 
 
 @njit_inline
@@ -216,18 +244,18 @@ def _churchill_chu(S, vector):
     """h of :func:`sma_grip_env.physics.thermal.churchill_chu_h_1` for every lane (row R_H) from
     the arguments of its logarithms (rows R_CA, R_CB) and the diameter (R_D): its pieces, the
     transcendentals between them over the block (libmvec with ``vector``)."""
-    vm.log_into(_row(S, R_CA), _row(S, R_LR), vector)
-    vm.log_into(_row(S, R_CB), _row(S, R_LG), vector)
+    vm.map_into(vm.Fn.log, _row(S, R_CA), _row(S, R_LR), vector)
+    vm.map_into(vm.Fn.log, _row(S, R_CB), _row(S, R_LG), vector)
     for j0 in range(LANES):
         j = np.uint64(j0)
         S[_a(R_EK, j)], S[_a(R_EX, j)] = thermal.churchill_chu_exps_1(S[_a(R_LR, j)])
-    vm.exp_into(_row(S, R_EK), _row(S, R_EK), vector)
-    vm.exp_into(_row(S, R_EX), _row(S, R_EX), vector)
-    vm.log1p_into(_row(S, R_EX), _row(S, R_EX), vector)
+    vm.map_into(vm.Fn.exp, _row(S, R_EK), _row(S, R_EK), vector)
+    vm.map_into(vm.Fn.exp, _row(S, R_EX), _row(S, R_EX), vector)
+    vm.map_into(vm.Fn.log1p, _row(S, R_EX), _row(S, R_EX), vector)
     for j0 in range(LANES):
         j = np.uint64(j0)
         S[_a(R_EX, j)] = thermal.churchill_chu_nu_arg_1(S[_a(R_LR, j)], S[_a(R_LG, j)], S[_a(R_EX, j)])
-    vm.exp_into(_row(S, R_EX), _row(S, R_EX), vector)
+    vm.map_into(vm.Fn.exp, _row(S, R_EX), _row(S, R_EX), vector)
     for j0 in range(LANES):
         j = np.uint64(j0)
         S[_a(R_H, j)] = thermal.churchill_chu_from_1(S[_a(R_EK, j)], S[_a(R_EX, j)], S[_a(R_D, j)])
@@ -323,6 +351,111 @@ def _law(S, r_d, fo):
             S[_a(r_d, j)], S[_a(R_TXI, j)], fo, S[_a(R_TJ, j)], S[_a(R_TT0, j)], S[_a(R_TT1, j)])
 
 
+@njit_inline
+def _put_solve(S, j, on, args, mL, xi_prev):
+    """Lane j's solve arguments (``args`` = E, C, As, Af, Ms, Mf of
+    :func:`sma_grip_env.physics.thermal.enthalpy_trapezoid_args_1`) into rows R_NE..; ``on``
+    False: the lane does not solve (its rows hold a harmless problem, its result is not read)."""
+    E, C, As, Af, Ms, Mf = args if on else (0.0, 1.0, 0.0, 1.0, 1.0, 0.0)
+    S[_a(R_NE, j)], S[_a(R_NC, j)] = E, C
+    S[_a(R_NML, j)], S[_a(R_NXP, j)] = (mL, xi_prev) if on else (0.0, 0.0)
+    S[_a(R_NAS, j)], S[_a(R_NAS + 1, j)], S[_a(R_NAS + 2, j)], S[_a(R_NAS + 3, j)] = As, Af, Ms, Mf
+    S[_a(R_NON, j)] = 1.0 if on else 0.0
+
+
+@njit_inline
+def _qrow(Q, r, m):
+    return Q[_a(r, 0):_a(r, 0) + m]
+
+
+@njit
+def _enthalpy(S, Q, I, vector):
+    """:func:`sma_grip_env.physics.thermal._solve_enthalpy_1` of the lanes with row R_NON set
+    (arguments in rows R_NE.., result T, xi in rows R_NT, R_NX): the start for the block, the
+    cosines of its two curves over it (libmvec with ``vector``); then the lanes that iterate
+    (a wire inside its transformation band) copied to the front of ``Q`` and iterated there in
+    lock-step, each to its own stop, the sines and cosines of each iteration over those lanes
+    only; their results copied back. The same operations per lane as the scalar solve."""
+    n_band = 0
+    for j0 in range(LANES):
+        j = np.uint64(j0)
+        As, Af, Ms, Mf = S[_a(R_NAS, j)], S[_a(R_NAS + 1, j)], S[_a(R_NAS + 2, j)], S[_a(R_NAS + 3, j)]
+        T = (S[_a(R_NE, j)] - S[_a(R_NML, j)] * S[_a(R_NXP, j)]) / S[_a(R_NC, j)]
+        sh, sc = kn.cosine_curve_arg_1(T, As, Af), kn.cosine_curve_arg_1(T, Mf, Ms)
+        S[_a(R_NT, j)], S[_a(R_NSH, j)], S[_a(R_NSC, j)] = T, sh, sc
+        S[_a(R_NPH, j)], S[_a(R_NPC, j)] = math.pi * sh, math.pi * sc
+        n_band += 0 if (sh == 0.0 or sh == 1.0) and (sc == 0.0 or sc == 1.0) else 1
+    if n_band > 0:  # (else no curve reads its cosine: every wire at an end of both bands)
+        vm.map_into(vm.Fn.cos, _row(S, R_NPH), _row(S, R_NPH), vector)
+        vm.map_into(vm.Fn.cos, _row(S, R_NPC), _row(S, R_NPC), vector)
+    m = 0
+    for j0 in range(LANES):
+        j = np.uint64(j0)
+        xp, mL = S[_a(R_NXP, j)], S[_a(R_NML, j)]
+        xh = kn.cosine_curve_from_1(S[_a(R_NSH, j)], S[_a(R_NPH, j)])
+        xc = kn.cosine_curve_from_1(S[_a(R_NSC, j)], S[_a(R_NPC, j)])
+        x = min(max(xp, xh), xc)
+        S[_a(R_NX, j)] = x
+        if S[_a(R_NON, j)] > 0.0 and not (mL == 0.0 or x == xp):  # (the solve's early return)
+            I[m] = j0
+            k = np.uint64(m)
+            for r in range(8):
+                Q[_a(Q_E + r, k)] = S[_a(R_NE + r, j)]
+            Q[_a(Q_T, k)], Q[_a(Q_X, k)], Q[_a(Q_XH, k)], Q[_a(Q_XC, k)] = S[_a(R_NT, j)], x, xh, xc
+            Q[_a(Q_A, k)], Q[_a(Q_B, k)], Q[_a(Q_TOL, k)] = thermal.enthalpy_bracket_1(S[_a(R_NE, j)],
+                                                                                     S[_a(R_NC, j)], mL)
+            Q[_a(Q_ACT, k)] = 1.0
+            m += 1
+    if m == 0:
+        return
+    for _ in range(thermal.ENTHALPY_SOLVE_MAX_ITER):
+        n_act = 0
+        for k0 in range(m):  # the residual and the bracket; the branch slope's argument
+            k = np.uint64(k0)
+            T, x, E, C, mL = Q[_a(Q_T, k)], Q[_a(Q_X, k)], Q[_a(Q_E, k)], Q[_a(Q_C, k)], Q[_a(Q_ML, k)]
+            act = Q[_a(Q_ACT, k)] > 0.0
+            f, a, b, stop = thermal.enthalpy_residual_1(T, x, E, C, mL, Q[_a(Q_A, k)], Q[_a(Q_B, k)],
+                                                        Q[_a(Q_TOL, k)])
+            w, sl = kn.branch_slope_arg_1(T, Q[_a(Q_XP, k)], Q[_a(Q_XH, k)], Q[_a(Q_XC, k)], Q[_a(Q_AS, k)],
+                                          Q[_a(Q_AF, k)], Q[_a(Q_MS, k)], Q[_a(Q_MF, k)])
+            go = act and not stop
+            Q[_a(Q_F, k)] = f
+            Q[_a(Q_A, k)] = a if act else Q[_a(Q_A, k)]
+            Q[_a(Q_B, k)] = b if act else Q[_a(Q_B, k)]
+            Q[_a(Q_ACT, k)] = 1.0 if go else 0.0
+            Q[_a(Q_W, k)], Q[_a(Q_SS, k)], Q[_a(Q_SN, k)] = w, sl, math.pi * sl
+            n_act += 1 if go else 0
+        if n_act == 0:
+            break
+        vm.map_into(vm.Fn.sin, _qrow(Q, Q_SN, m), _qrow(Q, Q_SN, m), vector)
+        for k0 in range(m):  # the Newton step; the curves' arguments at the new T
+            k = np.uint64(k0)
+            go = Q[_a(Q_ACT, k)] > 0.0
+            slope = kn.cosine_slope_from_1(Q[_a(Q_W, k)], Q[_a(Q_SS, k)], Q[_a(Q_SN, k)])
+            T = thermal.enthalpy_newton_1(Q[_a(Q_T, k)], Q[_a(Q_F, k)], Q[_a(Q_C, k)], Q[_a(Q_ML, k)], slope,
+                                          Q[_a(Q_A, k)], Q[_a(Q_B, k)])
+            T = T if go else Q[_a(Q_T, k)]
+            sh, sc = kn.cosine_curve_arg_1(T, Q[_a(Q_AS, k)], Q[_a(Q_AF, k)]), kn.cosine_curve_arg_1(
+                T, Q[_a(Q_MF, k)], Q[_a(Q_MS, k)])
+            Q[_a(Q_T, k)], Q[_a(Q_SH, k)], Q[_a(Q_SC, k)] = T, sh, sc
+            Q[_a(Q_PH, k)], Q[_a(Q_PC, k)] = math.pi * sh, math.pi * sc
+        vm.map_into(vm.Fn.cos, _qrow(Q, Q_PH, m), _qrow(Q, Q_PH, m), vector)
+        vm.map_into(vm.Fn.cos, _qrow(Q, Q_PC, m), _qrow(Q, Q_PC, m), vector)
+        for k0 in range(m):  # xi and the curves at the new T
+            k = np.uint64(k0)
+            go = Q[_a(Q_ACT, k)] > 0.0
+            xh = kn.cosine_curve_from_1(Q[_a(Q_SH, k)], Q[_a(Q_PH, k)])
+            xc = kn.cosine_curve_from_1(Q[_a(Q_SC, k)], Q[_a(Q_PC, k)])
+            x = min(max(Q[_a(Q_XP, k)], xh), xc)
+            Q[_a(Q_X, k)] = x if go else Q[_a(Q_X, k)]
+            Q[_a(Q_XH, k)] = xh if go else Q[_a(Q_XH, k)]
+            Q[_a(Q_XC, k)] = xc if go else Q[_a(Q_XC, k)]
+    for k0 in range(m):
+        k = np.uint64(k0)
+        j = np.uint64(I[k0])
+        S[_a(R_NT, j)], S[_a(R_NX, j)] = Q[_a(Q_T, k)], Q[_a(Q_X, k)]
+
+
 @njit
 def _stage1(S, h, gh, fm, coriolis, relax, eyring):
     """Pass 3: ROS2's first stage of every lane (:func:`sma_grip_env.system.finger_step_into`'s
@@ -380,6 +513,10 @@ def _lanes(lo, hi, Pe, X, XI, obs, fm, fo, tkk, stp, vector):
     G0 = np.empty(n)
     XP = np.empty(n)
     TM = np.empty(n)
+    PM = np.empty(n)
+    GM = np.empty(n)
+    Q = np.empty(N_Q * LANES)
+    I = np.empty(LANES, dtype=np.int64)
     ysplit = np.empty(ny)
     work = np.empty((4, ny))
     for j in range(LANES):
@@ -428,26 +565,41 @@ def _lanes(lo, hi, Pe, X, XI, obs, fm, fo, tkk, stp, vector):
                         d = thr.d_m[0]
                 S[_a(R_CA, j)], S[_a(R_CB, j)], S[_a(R_D, j)] = ca, cb, d
             _churchill_chu(S, vector)
-            for j in range(n):  # the enthalpy step's predictor, with G at its start
-                if CC[j]:
-                    thr, kinr = _env_params(Pe, lo + j if per_env else 0)
-                    xa = S[_a(R_XA, j)]
-                    G0[j] = thermal.conductance_from_1(thr, 0, T[j], S[_a(R_H, j)])
-                    Tp, XP[j] = thermal.enthalpy_predictor_1(thr, kinr, 0, T[j], xa, h, SA[j], SM[j],
-                                                             CUR[j] * CUR[j] * thermal.resistance_1(thr, 0, xa), G0[j])
-                    TM[j] = 0.5 * (T[j] + Tp)
-                    S[_a(R_CA, j)], S[_a(R_CB, j)] = thermal.churchill_chu_logs_1(TM[j], thr.T_amb_K[0], thr.d_m[0])
-            _churchill_chu(S, vector)
+            for stage in range(2):  # the enthalpy step's predictor (P and G at its start), then its corrector
+                for j in range(LANES):  # (at the midpoint): the solve's arguments
+                    on = j < n and CC[j]
+                    args = (0.0, 1.0, 0.0, 1.0, 1.0, 0.0)
+                    mL = xa = 0.0
+                    if on:
+                        thr, kinr = _env_params(Pe, lo + j if per_env else 0)
+                        xa = S[_a(R_XA, j)]
+                        if stage == 0:
+                            G0[j] = GM[j] = thermal.conductance_from_1(thr, 0, T[j], S[_a(R_H, j)])
+                            PM[j] = CUR[j] * CUR[j] * thermal.resistance_1(thr, 0, xa)
+                        else:
+                            PM[j] = CUR[j] * CUR[j] * thermal.resistance_1(thr, 0, 0.5 * (xa + XP[j]))
+                            GM[j] = thermal.conductance_from_1(thr, 0, TM[j], S[_a(R_H, j)])
+                        args = thermal.enthalpy_trapezoid_args_1(thr, kinr, 0, T[j], xa, h, SA[j], SM[j], PM[j], GM[j])
+                        mL = thr.latent_heat_J[0]
+                    _put_solve(S, j, on, args, mL, xa)
+                _enthalpy(S, Q, I, vector)
+                if stage == 0:
+                    for j in range(n):  # the predictor's T and xi; the Churchill-Chu coefficient at its midpoint
+                        if CC[j]:
+                            thr, kinr = _env_params(Pe, lo + j if per_env else 0)
+                            XP[j] = S[_a(R_NX, j)]
+                            TM[j] = 0.5 * (T[j] + S[_a(R_NT, j)])
+                            S[_a(R_CA, j)], S[_a(R_CB, j)] = thermal.churchill_chu_logs_1(TM[j], thr.T_amb_K[0],
+                                                                                          thr.d_m[0])
+                    _churchill_chu(S, vector)
             any_split = False
-            for j in range(n):  # the corrector, with P and G at the midpoint (else the scalar sub-step)
+            for j in range(n):  # the corrector's step (else the scalar sub-step)
                 thr, kinr = _env_params(Pe, lo + j if per_env else 0)
                 xa = S[_a(R_XA, j)]
                 i = CUR[j]
                 if CC[j]:
-                    T1, x1, dJ, _, _, Gm = thermal.enthalpy_corrector_1(
-                        thr, kinr, 0, T[j], xa, h, SA[j], SM[j],
-                        i * i * thermal.resistance_1(thr, 0, 0.5 * (xa + XP[j])),
-                        thermal.conductance_from_1(thr, 0, TM[j], S[_a(R_H, j)]), G0[j])
+                    T1, x1, dJ, _, _, Gm = thermal.enthalpy_corrector_from_1(thr, 0, T[j], xa, h, PM[j], GM[j], G0[j],
+                                                                             S[_a(R_NT, j)], S[_a(R_NX, j)])
                     if not (0.5 * h * Gm <= thr.heat_capacity_J_K[0]):  # enthalpy_step_1 splits this step
                         T1, x1, dJ, _, _ = thermal.enthalpy_step_1(thr, kinr, 0, T[j], xa, i, h, SA[j], SM[j])
                 else:

@@ -24,30 +24,58 @@ import math
 
 import numba as nb
 
-from ._jit import njit
+from ._jit import njit, njit_inline
 
 
 @njit
 def cosine_curve_1(T, T_start, T_finish):
     """Cosine transformation curve of eq. 4.45: 0 below T_start, 1 above T_finish."""
-    s = min(max((T - T_start) / (T_finish - T_start), 0.0), 1.0)
+    s = cosine_curve_arg_1(T, T_start, T_finish)
     # outside the band the cosine is not needed: 0.5 (1 - cos 0) = 0 and 0.5 (1 - cos pi) = 1
     # exactly (cos of the double nearest pi rounds to -1), so these are the formula's values
+    return cosine_curve_from_1(s, 0.0 if s == 0.0 or s == 1.0 else math.cos(math.pi * s))
+
+
+# cosine_curve_1 and cosine_slope_1 in their pieces around the cosine / sine of pi s (the lane
+# kernel, envs.lanes, takes those for a block of wires at once, physics.vecmath)
+@njit_inline
+def cosine_curve_arg_1(T, T_start, T_finish):
+    """s = (T - T_start) / (T_finish - T_start) clamped to [0, 1]: the curve's cosine is of pi s."""
+    return min(max((T - T_start) / (T_finish - T_start), 0.0), 1.0)
+
+
+@njit_inline
+def cosine_curve_from_1(s, c):
+    """:func:`cosine_curve_1` from s (:func:`cosine_curve_arg_1`) and c = cos(pi s) (not read
+    at the band's ends, s = 0 or 1)."""
     if s == 0.0:
         return 0.0
     if s == 1.0:
         return 1.0
-    return 0.5 * (1.0 - math.cos(math.pi * s))
+    return 0.5 * (1.0 - c)
 
 
 @njit
 def cosine_slope_1(T, T_start, T_finish):
     """d(cosine_curve)/dT in 1/K; 0 outside (T_start, T_finish)."""
+    w, s = cosine_slope_arg_1(T, T_start, T_finish)
+    return cosine_slope_from_1(w, s, 0.0 if s <= 0.0 or s >= 1.0 else math.sin(math.pi * s))
+
+
+@njit_inline
+def cosine_slope_arg_1(T, T_start, T_finish):
+    """(w, s): the band's width and s = (T - T_start) / w, the slope's sine being of pi s."""
     w = T_finish - T_start
-    s = (T - T_start) / w
+    return w, (T - T_start) / w
+
+
+@njit_inline
+def cosine_slope_from_1(w, s, sn):
+    """:func:`cosine_slope_1` from (w, s) (:func:`cosine_slope_arg_1`) and sn = sin(pi s) (not
+    read outside the open band)."""
     if s <= 0.0 or s >= 1.0:
         return 0.0
-    return 0.5 * math.pi / w * math.sin(math.pi * s)
+    return 0.5 * math.pi / w * sn
 
 
 @njit
@@ -76,11 +104,20 @@ def branch_slope_1(T, xi_prev, As, Af, Ms, Mf):
 def branch_slope_from_1(T, xi_prev, xh, xc, As, Af, Ms, Mf):
     """:func:`branch_slope_1` from the curves' values at T, xh = xi_h(T) and xc = xi_c(T)
     (:func:`update_xi_curves_1`)."""
+    w, s = branch_slope_arg_1(T, xi_prev, xh, xc, As, Af, Ms, Mf)
+    return cosine_slope_from_1(w, s, 0.0 if s <= 0.0 or s >= 1.0 else math.sin(math.pi * s))
+
+
+@njit_inline
+def branch_slope_arg_1(T, xi_prev, xh, xc, As, Af, Ms, Mf):
+    """(w, s) of :func:`cosine_slope_arg_1` on the branch in effect at T (the heating curve
+    where xh > xi_prev, else the cooling curve where xc < xi_prev); (1, 0) inside the loop,
+    whose slope :func:`cosine_slope_from_1` then gives as 0."""
     if xh > xi_prev:
-        return cosine_slope_1(T, As, Af)
+        return cosine_slope_arg_1(T, As, Af)
     if xc < xi_prev:
-        return cosine_slope_1(T, Mf, Ms)
-    return 0.0
+        return cosine_slope_arg_1(T, Mf, Ms)
+    return 1.0, 0.0
 
 
 _sig3 = ["float64(float64, float64, float64)"]

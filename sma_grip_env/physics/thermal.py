@@ -251,35 +251,73 @@ def _solve_enthalpy_1(E, xi_prev, C, mL, As, Af, Ms, Mf):
     x, xh, xc = kn.update_xi_curves_1(xi_prev, T, As, Af, Ms, Mf)
     if mL == 0.0 or x == xi_prev:
         return T, x
-    a = (E - mL) / C
-    b = E / C
-    tol = 1e-13 * abs(E)
-    for _ in range(100):
+    a, b, tol = enthalpy_bracket_1(E, C, mL)
+    for _ in range(ENTHALPY_SOLVE_MAX_ITER):
         # x = xi(T) at this T (and the curves xh, xc there): from before the loop, or from the
         # end of the last pass
-        f = C * T + mL * x - E
-        if abs(f) <= tol:
+        f, a, b, stop = enthalpy_residual_1(T, x, E, C, mL, a, b, tol)
+        if stop:
             break
-        if f < 0.0:
-            a = T
-        else:
-            b = T
-        if b - a < 1e-12:
-            break
-        Tn = T - f / (C + mL * kn.branch_slope_from_1(T, xi_prev, xh, xc, As, Af, Ms, Mf))
-        if not (a < Tn < b):
-            Tn = 0.5 * (a + b)
-        T = Tn
+        T = enthalpy_newton_1(T, f, C, mL, kn.branch_slope_from_1(T, xi_prev, xh, xc, As, Af, Ms, Mf), a, b)
         x, xh, xc = kn.update_xi_curves_1(xi_prev, T, As, Af, Ms, Mf)
     return T, x
 
 
+ENTHALPY_SOLVE_MAX_ITER = 100
+
+
+# _solve_enthalpy_1's iteration in its pieces (the lane kernel, envs.lanes, iterates them for the
+# wires of a block in lock-step, each stopping where this loop stops)
+@njit_inline
+def enthalpy_bracket_1(E, C, mL):
+    """The root's bracket [(E - mL) / C, E / C] and the residual's tolerance: (a, b, tol)."""
+    return (E - mL) / C, E / C, 1e-13 * abs(E)
+
+
+@njit_inline
+def enthalpy_residual_1(T, x, E, C, mL, a, b, tol):
+    """The residual f = C T + mL x - E at T (x = xi(T)), the bracket narrowed by its sign and
+    whether the solve stops at T: (f, a, b, stop)."""
+    f = C * T + mL * x - E
+    if abs(f) <= tol:
+        return f, a, b, True
+    if f < 0.0:
+        a = T
+    else:
+        b = T
+    return f, a, b, b - a < 1e-12
+
+
+@njit_inline
+def enthalpy_newton_1(T, f, C, mL, slope, a, b):
+    """The next T: the Newton step with xi's branch slope at T, bisecting when it leaves (a, b)."""
+    Tn = T - f / (C + mL * slope)
+    if not (a < Tn < b):
+        Tn = 0.5 * (a + b)
+    return Tn
+
+
 @njit_inline
 def _enthalpy_trapezoid_1(kin, e, T, xi, h, mc, mL, Ta, P, G, sA, sM):
+    E, C, As, Af, Ms, Mf = _trapezoid_args_1(kin, e, T, xi, h, mc, mL, Ta, P, G, sA, sM)
+    return _solve_enthalpy_1(E, xi, C, mL, As, Af, Ms, Mf)
+
+
+@njit_inline
+def _trapezoid_args_1(kin, e, T, xi, h, mc, mL, Ta, P, G, sA, sM):
     C = mc + 0.5 * h * G
     E = mc * T + mL * xi + h * P - 0.5 * h * G * (T - Ta) + 0.5 * h * G * Ta
     As, Af, Ms, Mf = shifted_1(kin, e, sA, sM)
-    return _solve_enthalpy_1(E, xi, C, mL, As, Af, Ms, Mf)
+    return E, C, As, Af, Ms, Mf
+
+
+@njit_inline
+def enthalpy_trapezoid_args_1(th, kin, e, T, xi, h, sA, sM, P, G):
+    """The arguments (E, C, As, Af, Ms, Mf) of the solve of :func:`enthalpy_predictor_1` (and
+    of :func:`enthalpy_corrector_1`'s, with its P and G): the trapezoid's solve is
+    ``_solve_enthalpy_1(E, xi, C, latent_heat, As, Af, Ms, Mf)``."""
+    return _trapezoid_args_1(kin, e, T, xi, h, th.heat_capacity_J_K[e], th.latent_heat_J[e], th.T_amb_K[e], P, G,
+                             sA, sM)
 
 
 @njit
@@ -314,6 +352,13 @@ def enthalpy_corrector_1(th, kin, e, T, xi, h, sA, sM, P, G, G0):
     are constant; ``G0`` the conductance at the start): (T, xi, joule, convected, latent, max G)."""
     mL, Ta = th.latent_heat_J[e], th.T_amb_K[e]
     T1, xi1 = _enthalpy_trapezoid_1(kin, e, T, xi, h, th.heat_capacity_J_K[e], mL, Ta, P, G, sA, sM)
+    return enthalpy_corrector_from_1(th, e, T, xi, h, P, G, G0, T1, xi1)
+
+
+@njit_inline
+def enthalpy_corrector_from_1(th, e, T, xi, h, P, G, G0, T1, xi1):
+    """:func:`enthalpy_corrector_1` from its solve's (T1, xi1)."""
+    mL, Ta = th.latent_heat_J[e], th.T_amb_K[e]
     return T1, xi1, h * P, 0.5 * h * G * ((T - Ta) + (T1 - Ta)), mL * (xi1 - xi), max(G0, G)
 
 

@@ -5,8 +5,8 @@ exponentials for a whole block of envs at once. numba calls a scalar libm functi
 (~10 ns each); LLVM vectorizes such calls only through a vector library, and PyPI's llvmlite
 exposes none. glibc ships one: libmvec (since 2.22; ``expm1`` since 2.35), whose AVX2 variants
 (``_ZGVdN4v_cos`` and so on, the x86-64 vector function ABI) take and return four doubles in
-one ``ymm`` register. The numba intrinsics here call them directly; each array function runs
-over its arrays four values at a time and takes the scalar libm function for the tail.
+one ``ymm`` register. The numba intrinsics here call them directly; :func:`map_into` runs
+over an array four values at a time and takes the scalar libm function for the tail.
 
 Accuracy: libmvec's functions are within 4 ulp of the correctly rounded result (glibc's
 manual, "Errors in Math Functions"; measured here: cos <= 2 ulp, sin <= 3, exp <= 2, expm1
@@ -22,6 +22,7 @@ variable ``SMA_GRIP_VECTOR_MATH`` not ``0``.
 from __future__ import annotations
 
 import ctypes.util
+import enum
 import math
 import os
 import platform
@@ -32,7 +33,7 @@ from numba import types
 from numba.core import cgutils
 from numba.extending import intrinsic
 
-from ._jit import njit
+from ._jit import njit, njit_inline
 
 
 def _available() -> bool:
@@ -114,80 +115,66 @@ else:  # never called (vector is ANDed with AVAILABLE below); the scalar forms k
 _VECTOR = AVAILABLE
 
 
+class Fn(enum.IntEnum):
+    """The functions :func:`map_into` applies."""
+
+    cos = 0
+    sin = 1
+    expm1_abs = 2  # expm1(|x|)
+    exp = 3
+    log = 4
+    log1p = 5
+
+
+@njit_inline
+def _scalar(fn, x):
+    if fn == Fn.cos:
+        return math.cos(x)
+    if fn == Fn.sin:
+        return math.sin(x)
+    if fn == Fn.expm1_abs:
+        return math.expm1(abs(x))
+    if fn == Fn.exp:
+        return math.exp(x)
+    if fn == Fn.log:
+        return math.log(x)
+    return math.log1p(x)
+
+
+@njit_inline
+def _packed(fn, a, b, c, d):
+    if fn == Fn.cos:
+        return _cos4(a, b, c, d)
+    if fn == Fn.sin:
+        return _sin4(a, b, c, d)
+    if fn == Fn.expm1_abs:
+        return _expm1_4(abs(a), abs(b), abs(c), abs(d))
+    if fn == Fn.exp:
+        return _exp4(a, b, c, d)
+    if fn == Fn.log:
+        return _log4(a, b, c, d)
+    return _log1p4(a, b, c, d)
+
+
 @njit
-def cos_sin_into(x, c, s, vector):
-    """c[i] = cos x[i], s[i] = sin x[i] for 1-D arrays of one length (``vector``: libmvec four
-    at a time where :data:`AVAILABLE`, else the scalar libm)."""
+def map_into(fn, x, out, vector):
+    """out[i] = fn(x[i]) for 1-D arrays of one length (``fn`` a :class:`Fn`; ``out`` may be
+    ``x``): with ``vector``, libmvec four at a time where :data:`AVAILABLE` and the scalar libm
+    for the tail; else the scalar libm throughout."""
     n = x.shape[0]
     i0 = 0
     if vector and _VECTOR:
         n4 = n - n % 4
         for j in range(0, n4, 4):
             i = np.uint64(j)
-            c[i], c[i + 1], c[i + 2], c[i + 3] = _cos4(x[i], x[i + 1], x[i + 2], x[i + 3])
-            s[i], s[i + 1], s[i + 2], s[i + 3] = _sin4(x[i], x[i + 1], x[i + 2], x[i + 3])
+            out[i], out[i + 1], out[i + 2], out[i + 3] = _packed(fn, x[i], x[i + 1], x[i + 2], x[i + 3])
         i0 = n4
     for i in range(i0, n):
-        c[i] = math.cos(x[i])
-        s[i] = math.sin(x[i])
-
-
-@njit
-def expm1_abs_into(x, out, vector):
-    """out[i] = expm1(|x[i]|) for 1-D arrays of one length (``vector`` as in :func:`cos_sin_into`)."""
-    n = x.shape[0]
-    i0 = 0
-    if vector and _VECTOR:
-        n4 = n - n % 4
-        for j in range(0, n4, 4):
-            i = np.uint64(j)
-            out[i], out[i + 1], out[i + 2], out[i + 3] = _expm1_4(abs(x[i]), abs(x[i + 1]), abs(x[i + 2]),
-                                                                  abs(x[i + 3]))
-        i0 = n4
-    for i in range(i0, n):
-        out[i] = math.expm1(abs(x[i]))
-
-
-@njit
-def exp_into(x, out, vector):
-    """out[i] = exp x[i] (``vector`` as in :func:`cos_sin_into`)."""
-    n = x.shape[0]
-    i0 = 0
-    if vector and _VECTOR:
-        n4 = n - n % 4
-        for j in range(0, n4, 4):
-            i = np.uint64(j)
-            out[i], out[i + 1], out[i + 2], out[i + 3] = _exp4(x[i], x[i + 1], x[i + 2], x[i + 3])
-        i0 = n4
-    for i in range(i0, n):
-        out[i] = math.exp(x[i])
-
-
-@njit
-def log_into(x, out, vector):
-    """out[i] = log x[i] (``vector`` as in :func:`cos_sin_into`)."""
-    n = x.shape[0]
-    i0 = 0
-    if vector and _VECTOR:
-        n4 = n - n % 4
-        for j in range(0, n4, 4):
-            i = np.uint64(j)
-            out[i], out[i + 1], out[i + 2], out[i + 3] = _log4(x[i], x[i + 1], x[i + 2], x[i + 3])
-        i0 = n4
-    for i in range(i0, n):
-        out[i] = math.log(x[i])
+        out[i] = _scalar(fn, x[i])
 
 
 @njit
-def log1p_into(x, out, vector):
-    """out[i] = log1p x[i] (``vector`` as in :func:`cos_sin_into`)."""
-    n = x.shape[0]
-    i0 = 0
-    if vector and _VECTOR:
-        n4 = n - n % 4
-        for j in range(0, n4, 4):
-            i = np.uint64(j)
-            out[i], out[i + 1], out[i + 2], out[i + 3] = _log1p4(x[i], x[i + 1], x[i + 2], x[i + 3])
-        i0 = n4
-    for i in range(i0, n):
-        out[i] = math.log1p(x[i])
+def cos_sin_into(x, c, s, vector):
+    """c[i] = cos x[i], s[i] = sin x[i] (:func:`map_into`)."""
+    map_into(Fn.cos, x, c, vector)
+    map_into(Fn.sin, x, s, vector)
