@@ -168,8 +168,8 @@ def test_vector_env_steps_lanes_from_min_envs():
 
 
 # ------------------------------------------------------------------ vecmath
-_FUNCS = [("cos", lambda x, o, v: vm.cos_sin_into(x, o, np.empty_like(o), v), math.cos, (-4.0, 4.0)),
-          ("sin", lambda x, o, v: vm.cos_sin_into(x, np.empty_like(o), o, v), math.sin, (-4.0, 4.0)),
+_FUNCS = [("cos", lambda x, o, v: vm.map_into(vm.Fn.cos, x, o, v), math.cos, (-4.0, 4.0)),
+          ("sin", lambda x, o, v: vm.map_into(vm.Fn.sin, x, o, v), math.sin, (-4.0, 4.0)),
           ("expm1|x|", lambda x, o, v: vm.map_into(vm.Fn.expm1_abs, x, o, v), lambda t: math.expm1(abs(t)),
            (-30.0, 30.0)),
           ("exp", lambda x, o, v: vm.map_into(vm.Fn.exp, x, o, v), math.exp, (-30.0, 30.0)),

@@ -220,8 +220,8 @@ def _transcendentals(S, r_y, fm, eyring, vector):
     """Pass 2: cos / sin of the link angles (rows r_y..r_y+2) and, with the Eyring dashpots,
     u and expm1(|u|) of the three Maxwell branches, for every lane."""
     for r in range(3):
-        vm.cos_sin_into(S[_a(r_y + r, 0):_a(r_y + r + 1, 0)], S[_a(R_C + r, 0):_a(R_C + r + 1, 0)],
-                        S[_a(R_S + r, 0):_a(R_S + r + 1, 0)], vector)
+        _map_row(vm.Fn.cos, S, r_y + r, R_C + r, vector)
+        _map_row(vm.Fn.sin, S, r_y + r, R_S + r, vector)
     if eyring:
         phi = fm.relax_flow_angle_rad
         for j0 in range(LANES):
@@ -231,12 +231,13 @@ def _transcendentals(S, r_y, fm, eyring, vector):
             S[_a(R_U + 1, j)] = fg.maxwell_flow_u((q1 - q0) - S[_a(r_y + 7, j)], phi)
             S[_a(R_U + 2, j)] = fg.maxwell_flow_u((q2 - q1) - S[_a(r_y + 8, j)], phi)
         for r in range(3):
-            vm.map_into(vm.Fn.expm1_abs, S[_a(R_U + r, 0):_a(R_U + r + 1, 0)], S[_a(R_M + r, 0):_a(R_M + r + 1, 0)], vector)
+            _map_row(vm.Fn.expm1_abs, S, R_U + r, R_M + r, vector)
 
 
 @njit_inline
-def _row(S, r):
-    return S[_a(r, 0):_a(r + 1, 0)]
+def _map_row(fn, S, r_in, r_out, vector):
+    """Row ``r_out`` = fn(row ``r_in``) over the block (:func:`sma_grip_env.physics.vecmath.map_span`)."""
+    vm.map_span(fn, S, _a(r_in, 0), S, _a(r_out, 0), LANES, vector)
 
 
 @njit
@@ -244,18 +245,18 @@ def _churchill_chu(S, vector):
     """h of :func:`sma_grip_env.physics.thermal.churchill_chu_h_1` for every lane (row R_H) from
     the arguments of its logarithms (rows R_CA, R_CB) and the diameter (R_D): its pieces, the
     transcendentals between them over the block (libmvec with ``vector``)."""
-    vm.map_into(vm.Fn.log, _row(S, R_CA), _row(S, R_LR), vector)
-    vm.map_into(vm.Fn.log, _row(S, R_CB), _row(S, R_LG), vector)
+    _map_row(vm.Fn.log, S, R_CA, R_LR, vector)
+    _map_row(vm.Fn.log, S, R_CB, R_LG, vector)
     for j0 in range(LANES):
         j = np.uint64(j0)
         S[_a(R_EK, j)], S[_a(R_EX, j)] = thermal.churchill_chu_exps_1(S[_a(R_LR, j)])
-    vm.map_into(vm.Fn.exp, _row(S, R_EK), _row(S, R_EK), vector)
-    vm.map_into(vm.Fn.exp, _row(S, R_EX), _row(S, R_EX), vector)
-    vm.map_into(vm.Fn.log1p, _row(S, R_EX), _row(S, R_EX), vector)
+    _map_row(vm.Fn.exp, S, R_EK, R_EK, vector)
+    _map_row(vm.Fn.exp, S, R_EX, R_EX, vector)
+    _map_row(vm.Fn.log1p, S, R_EX, R_EX, vector)
     for j0 in range(LANES):
         j = np.uint64(j0)
         S[_a(R_EX, j)] = thermal.churchill_chu_nu_arg_1(S[_a(R_LR, j)], S[_a(R_LG, j)], S[_a(R_EX, j)])
-    vm.map_into(vm.Fn.exp, _row(S, R_EX), _row(S, R_EX), vector)
+    _map_row(vm.Fn.exp, S, R_EX, R_EX, vector)
     for j0 in range(LANES):
         j = np.uint64(j0)
         S[_a(R_H, j)] = thermal.churchill_chu_from_1(S[_a(R_EK, j)], S[_a(R_EX, j)], S[_a(R_D, j)])
@@ -363,11 +364,6 @@ def _put_solve(S, j, on, args, mL, xi_prev):
     S[_a(R_NON, j)] = 1.0 if on else 0.0
 
 
-@njit_inline
-def _qrow(Q, r, m):
-    return Q[_a(r, 0):_a(r, 0) + m]
-
-
 @njit
 def _enthalpy(S, Q, I, vector):
     """:func:`sma_grip_env.physics.thermal._solve_enthalpy_1` of the lanes with row R_NON set
@@ -386,8 +382,8 @@ def _enthalpy(S, Q, I, vector):
         S[_a(R_NPH, j)], S[_a(R_NPC, j)] = math.pi * sh, math.pi * sc
         n_band += 0 if (sh == 0.0 or sh == 1.0) and (sc == 0.0 or sc == 1.0) else 1
     if n_band > 0:  # (else no curve reads its cosine: every wire at an end of both bands)
-        vm.map_into(vm.Fn.cos, _row(S, R_NPH), _row(S, R_NPH), vector)
-        vm.map_into(vm.Fn.cos, _row(S, R_NPC), _row(S, R_NPC), vector)
+        _map_row(vm.Fn.cos, S, R_NPH, R_NPH, vector)
+        _map_row(vm.Fn.cos, S, R_NPC, R_NPC, vector)
     m = 0
     for j0 in range(LANES):
         j = np.uint64(j0)
@@ -427,7 +423,7 @@ def _enthalpy(S, Q, I, vector):
             n_act += 1 if go else 0
         if n_act == 0:
             break
-        vm.map_into(vm.Fn.sin, _qrow(Q, Q_SN, m), _qrow(Q, Q_SN, m), vector)
+        vm.map_span(vm.Fn.sin, Q, _a(Q_SN, 0), Q, _a(Q_SN, 0), m, vector)
         for k0 in range(m):  # the Newton step; the curves' arguments at the new T
             k = np.uint64(k0)
             go = Q[_a(Q_ACT, k)] > 0.0
@@ -439,8 +435,8 @@ def _enthalpy(S, Q, I, vector):
                 T, Q[_a(Q_MF, k)], Q[_a(Q_MS, k)])
             Q[_a(Q_T, k)], Q[_a(Q_SH, k)], Q[_a(Q_SC, k)] = T, sh, sc
             Q[_a(Q_PH, k)], Q[_a(Q_PC, k)] = math.pi * sh, math.pi * sc
-        vm.map_into(vm.Fn.cos, _qrow(Q, Q_PH, m), _qrow(Q, Q_PH, m), vector)
-        vm.map_into(vm.Fn.cos, _qrow(Q, Q_PC, m), _qrow(Q, Q_PC, m), vector)
+        vm.map_span(vm.Fn.cos, Q, _a(Q_PH, 0), Q, _a(Q_PH, 0), m, vector)
+        vm.map_span(vm.Fn.cos, Q, _a(Q_PC, 0), Q, _a(Q_PC, 0), m, vector)
         for k0 in range(m):  # xi and the curves at the new T
             k = np.uint64(k0)
             go = Q[_a(Q_ACT, k)] > 0.0
@@ -500,23 +496,21 @@ def _lanes(lo, hi, Pe, X, XI, obs, fm, fo, tkk, stp, vector):
     gh = ROS2_GAMMA * h
     per_env = Pe.shape[1] > 1
     S = np.zeros(N_ROWS * LANES)
-    SAVE = np.empty((n, 9))
-    T = np.empty(n)
-    T0 = np.empty(n)
-    EX0 = np.empty(n)
-    CUR = np.empty(n)
-    J = np.zeros(n)
-    split = np.zeros(n, dtype=np.bool_)
-    CC = np.zeros(n, dtype=np.bool_)
-    SA = np.zeros(n)
-    SM = np.zeros(n)
-    G0 = np.empty(n)
-    XP = np.empty(n)
-    TM = np.empty(n)
-    PM = np.empty(n)
-    GM = np.empty(n)
     Q = np.empty(N_Q * LANES)
     I = np.empty(LANES, dtype=np.int64)
+    # the per-env values, rows of one array (one allocation): T at the sub-step, at the step's
+    # start, the excursion there, the current, the Joule heat; the stress shifts; the enthalpy
+    # step's G at its start, xi of its predictor, T, P and G at its midpoint; the decision's
+    # current, reward, shaping payback, cost and the force after its last step; the state
+    # saved for a split sub-step
+    V = np.zeros((26, n))
+    T, T0, EX0, CUR, J, SA, SM, G0, XP, TM, PM, GM = V[0], V[1], V[2], V[3], V[4], V[5], V[6], V[7], V[8], V[9], \
+        V[10], V[11]
+    CUR0, reward, payback, cost, Fend = V[12], V[13], V[14], V[15], V[16]
+    SAVE = V[17:]
+    B = np.zeros((5, n), dtype=np.bool_)  # flags: split, Churchill-Chu, live, cycle done, truncated
+    split, CC, live, cycle_done, truncated = B[0], B[1], B[2], B[3], B[4]
+    live[:] = True  # still inside its env step (action_repeat physics steps)
     ysplit = np.empty(ny)
     work = np.empty((4, ny))
     for j in range(LANES):
@@ -524,14 +518,6 @@ def _lanes(lo, hi, Pe, X, XI, obs, fm, fo, tkk, stp, vector):
         for r in range(ny):
             S[_a(R_Y + r, j)] = x[X_Q + r]
         S[_a(R_XA, j)] = x[X_XI]
-    live = np.ones(n, dtype=np.bool_)     # still inside its env step (action_repeat physics steps)
-    CUR0 = np.empty(n)
-    reward = np.zeros(n)
-    payback = np.zeros(n)
-    cost = np.zeros(n)
-    cycle_done = np.zeros(n, dtype=np.bool_)
-    truncated = np.zeros(n, dtype=np.bool_)
-    Fend = np.zeros(n)
     for j in range(n):
         x = X[lo + j]
         T[j] = x[X_T]
@@ -611,7 +597,7 @@ def _lanes(lo, hi, Pe, X, XI, obs, fm, fo, tkk, stp, vector):
                 if split[j]:
                     any_split = True
                     for r in range(9):
-                        SAVE[j, r] = S[_a(R_Y + r, j)]
+                        SAVE[r, j] = S[_a(R_Y + r, j)]
             for j in range(n, LANES):
                 S[_a(R_XB, j)] = S[_a(R_XA, j)]
             # 2.-3. ROS2's first stage
@@ -630,7 +616,7 @@ def _lanes(lo, hi, Pe, X, XI, obs, fm, fo, tkk, stp, vector):
                 for j in range(n):
                     if split[j]:
                         for r in range(ny):
-                            ysplit[r] = SAVE[j, r]
+                            ysplit[r] = SAVE[r, j]
                         sy.finger_substep_1(stp.integrator, k, h, ysplit, S[_a(R_XA, j)], S[_a(R_XB, j)], fm, fo,
                                            stp.coriolis, relax, work, False, (0.0, 0.0, 0.0, 0.0))
                         for r in range(ny):

@@ -159,22 +159,21 @@ def _packed(fn, a, b, c, d):
 @njit
 def map_into(fn, x, out, vector):
     """out[i] = fn(x[i]) for 1-D arrays of one length (``fn`` a :class:`Fn`; ``out`` may be
-    ``x``): with ``vector``, libmvec four at a time where :data:`AVAILABLE` and the scalar libm
-    for the tail; else the scalar libm throughout."""
-    n = x.shape[0]
-    i0 = 0
+    ``x``): :func:`map_span` over the whole arrays."""
+    map_span(fn, x, 0, out, 0, x.shape[0], vector)
+
+
+@njit_inline
+def map_span(fn, x, i, out, o, n, vector):
+    """out[o + k] = fn(x[i + k]) for k < n (``fn`` a :class:`Fn`; the spans are the same or do
+    not overlap), without slicing the arrays: with ``vector``, libmvec four at a time where
+    :data:`AVAILABLE` and the scalar libm for the tail; else the scalar libm throughout."""
+    k0 = 0
     if vector and _VECTOR:
         n4 = n - n % 4
-        for j in range(0, n4, 4):
-            i = np.uint64(j)
-            out[i], out[i + 1], out[i + 2], out[i + 3] = _packed(fn, x[i], x[i + 1], x[i + 2], x[i + 3])
-        i0 = n4
-    for i in range(i0, n):
-        out[i] = _scalar(fn, x[i])
-
-
-@njit
-def cos_sin_into(x, c, s, vector):
-    """c[i] = cos x[i], s[i] = sin x[i] (:func:`map_into`)."""
-    map_into(Fn.cos, x, c, vector)
-    map_into(Fn.sin, x, s, vector)
+        for k in range(0, n4, 4):
+            a, b = np.uint64(i + k), np.uint64(o + k)
+            out[b], out[b + 1], out[b + 2], out[b + 3] = _packed(fn, x[a], x[a + 1], x[a + 2], x[a + 3])
+        k0 = n4
+    for k in range(k0, n):
+        out[o + k] = _scalar(fn, x[i + k])
