@@ -41,6 +41,8 @@ import math
 
 import llvmlite.binding as _llvm
 import numpy as np
+from numba.core import cgutils
+from numba.extending import intrinsic
 
 from .. import system as sy
 from ..integrators import Integrator
@@ -146,6 +148,20 @@ Q_E, Q_C, Q_ML, Q_XP, Q_AS, Q_AF, Q_MS, Q_MF = 0, 1, 2, 3, 4, 5, 6, 7
 Q_T, Q_X, Q_XH, Q_XC, Q_A, Q_B, Q_TOL, Q_ACT = 8, 9, 10, 11, 12, 13, 14, 15
 Q_F, Q_W, Q_SS, Q_SN, Q_SH, Q_SC, Q_PH, Q_PC = 16, 17, 18, 19, 20, 21, 22, 23
 N_Q = 24
+
+
+@intrinsic
+def _borrowed(typingctx, arr):
+    """``arr`` without its memory's reference count: the same data, shape and strides, no
+    meminfo, so that the row views the per-env loops take of it (``X[e]``, ``x[X_OUT:]``)
+    count no references (numba's reference counts are atomic: ~10 views per env-step were ~5 %
+    of the lanes' time). The caller keeps ``arr`` alive while the result is used."""
+    def codegen(context, builder, signature, args):
+        a = cgutils.create_struct_proxy(arr)(context, builder, value=args[0])
+        a.meminfo = cgutils.get_null_value(a.meminfo.type)
+        a.parent = cgutils.get_null_value(a.parent.type)
+        return a._getvalue()
+    return arr(arr), codegen
 
 
 @njit_inline
@@ -489,6 +505,7 @@ def _lanes(lo, hi, Pe, X, XI, obs, fm, fo, tkk, stp, vector):
     """Envs ``lo``..``hi - 1`` (at most :data:`LANES`) of :func:`env_step_lanes` (lanes_apply(stp)
     holds); lanes past ``hi - lo`` compute copies of the first env and are discarded."""
     n = hi - lo
+    X, XI, obs = _borrowed(X), _borrowed(XI), _borrowed(obs)  # (the caller holds the arrays)
     relax = stp.relaxation
     ny = 9 if relax else 6
     eyring = relax and fm.relax_flow_angle_rad > 0.0
