@@ -124,10 +124,11 @@ R_TJ = R_TP + 1
 R_TT0 = R_TJ + 1
 R_TT1 = R_TT0 + 1
 R_TL = R_TT1 + 1
+R_TN = R_TL + 3    # 5 rows: an iteration's next point, bracket, whether exact, whether it stops
 # the enthalpy solve's (_enthalpy: physics.thermal._solve_enthalpy_1): its arguments E, C, the
 # latent heat, xi_prev, As, Af, Ms, Mf; whether the lane solves; the result T, xi; the curves'
 # arguments s and then pi s / cos(pi s) of the heating and the cooling curve
-R_NE = R_TL + 3
+R_NE = R_TN + 5
 R_NC = R_NE + 1
 R_NML = R_NC + 1
 R_NXP = R_NML + 1
@@ -314,21 +315,25 @@ def _tendon(S, r_y, fm, fo):
             j = np.uint64(j0)
             S[_a(R_TP, j)] = td.tendon_point_1(S[_a(R_TD, j)], S[_a(R_TLO, j)], S[_a(R_THI, j)])
         _law(S, R_TP, fo)
-        n_act = 0
-        for j0 in range(LANES):
+        for j0 in range(LANES):  # the iteration's rest for every lane (packed) ...
             j = np.uint64(j0)
-            act = S[_a(R_TACT, j)] > 0.0
             d, lo, hi, exact, stop = td.tendon_advance_1(S[_a(R_TP, j)], S[_a(R_TLO, j)], S[_a(R_THI, j)],
                                                          S[_a(R_TU, j)], c, S[_a(R_TTOL, j)], S[_a(R_TL, j)],
                                                          S[_a(R_TL + 1, j)])
-            S[_a(R_TD, j)] = d if act else S[_a(R_TD, j)]
-            S[_a(R_TLO, j)] = lo if act else S[_a(R_TLO, j)]
-            S[_a(R_THI, j)] = hi if act else S[_a(R_THI, j)]
+            S[_a(R_TN, j)], S[_a(R_TN + 1, j)], S[_a(R_TN + 2, j)] = d, lo, hi
+            S[_a(R_TN + 3, j)], S[_a(R_TN + 4, j)] = 1.0 if exact else 0.0, 1.0 if stop else 0.0
+        n_act = 0
+        for j0 in range(LANES):  # ... taken by the lanes still iterating (as one loop, LLVM packs neither)
+            j = np.uint64(j0)
+            act = S[_a(R_TACT, j)] > 0.0
+            S[_a(R_TD, j)] = S[_a(R_TN, j)] if act else S[_a(R_TD, j)]
+            S[_a(R_TLO, j)] = S[_a(R_TN + 1, j)] if act else S[_a(R_TLO, j)]
+            S[_a(R_THI, j)] = S[_a(R_TN + 2, j)] if act else S[_a(R_THI, j)]
             S[_a(R_TF, j)] = S[_a(R_TL, j)] if act else S[_a(R_TF, j)]
             S[_a(R_TF + 1, j)] = S[_a(R_TL + 1, j)] if act else S[_a(R_TF + 1, j)]
             S[_a(R_TF + 2, j)] = S[_a(R_TL + 2, j)] if act else S[_a(R_TF + 2, j)]
-            S[_a(R_TEX, j)] = (1.0 if exact else 0.0) if act else S[_a(R_TEX, j)]
-            go = act and not stop
+            S[_a(R_TEX, j)] = S[_a(R_TN + 3, j)] if act else S[_a(R_TEX, j)]
+            go = act and not S[_a(R_TN + 4, j)] > 0.0
             S[_a(R_TACT, j)] = 1.0 if go else 0.0
             n_act += 1 if go else 0
         if n_act == 0:
