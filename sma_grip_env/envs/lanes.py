@@ -525,12 +525,12 @@ def _lanes(lo, hi, Pe, X, XI, obs, fm, fo, tkk, stp, vector):
     # step's G at its start, xi of its predictor, T, P and G at its midpoint; the decision's
     # current, reward, shaping payback, cost and the force after its last step; the state
     # saved for a split sub-step
-    V = np.zeros((26, n))
+    V = np.zeros((26, LANES))  # (LANES columns: a loop over the block reads every lane's)
     T, T0, EX0, CUR, J, SA, SM, G0, XP, TM, PM, GM = V[0], V[1], V[2], V[3], V[4], V[5], V[6], V[7], V[8], V[9], \
         V[10], V[11]
     CUR0, reward, payback, cost, Fend = V[12], V[13], V[14], V[15], V[16]
     SAVE = V[17:]
-    B = np.zeros((5, n), dtype=np.bool_)  # flags: split, Churchill-Chu, live, cycle done, truncated
+    B = np.zeros((5, LANES), dtype=np.bool_)  # flags: split, Churchill-Chu, live, cycle done, truncated
     split, CC, live, cycle_done, truncated = B[0], B[1], B[2], B[3], B[4]
     live[:] = True  # still inside its env step (action_repeat physics steps)
     ysplit = np.empty(ny)
@@ -574,22 +574,20 @@ def _lanes(lo, hi, Pe, X, XI, obs, fm, fo, tkk, stp, vector):
                 S[_a(R_CA, j)], S[_a(R_CB, j)], S[_a(R_D, j)] = ca, cb, d
             _churchill_chu(S, vector)
             for stage in range(2):  # the enthalpy step's predictor (P and G at its start), then its corrector
-                for j in range(LANES):  # (at the midpoint): the solve's arguments
-                    on = j < n and CC[j]
-                    args = (0.0, 1.0, 0.0, 1.0, 1.0, 0.0)
-                    mL = xa = 0.0
-                    if on:
-                        thr, kinr = _env_params(Pe, lo + j if per_env else 0)
-                        xa = S[_a(R_XA, j)]
-                        if stage == 0:
-                            G0[j] = GM[j] = thermal.conductance_from_1(thr, 0, T[j], S[_a(R_H, j)])
-                            PM[j] = CUR[j] * CUR[j] * thermal.resistance_1(thr, 0, xa)
-                        else:
-                            PM[j] = CUR[j] * CUR[j] * thermal.resistance_1(thr, 0, 0.5 * (xa + XP[j]))
-                            GM[j] = thermal.conductance_from_1(thr, 0, TM[j], S[_a(R_H, j)])
-                        args = thermal.enthalpy_trapezoid_args_1(thr, kinr, 0, T[j], xa, h, SA[j], SM[j], PM[j], GM[j])
-                        mL = thr.latent_heat_J[0]
-                    _put_solve(S, j, on, args, mL, xa)
+                for j0 in range(LANES):  # (at the midpoint): the solve's arguments, for every lane (the
+                    j = np.uint64(j0)    # lanes past n, and the other thermal laws', are not read)
+                    thr, kinr = _env_params(Pe, (lo + (j0 if j0 < n else 0)) if per_env else 0)
+                    xa = S[_a(R_XA, j)]
+                    if stage == 0:
+                        G = thermal.conductance_from_1(thr, 0, T[j], S[_a(R_H, j)])
+                        P = CUR[j] * CUR[j] * thermal.resistance_1(thr, 0, xa)
+                        G0[j] = G
+                    else:
+                        P = CUR[j] * CUR[j] * thermal.resistance_1(thr, 0, 0.5 * (xa + XP[j]))
+                        G = thermal.conductance_from_1(thr, 0, TM[j], S[_a(R_H, j)])
+                    PM[j], GM[j] = P, G
+                    _put_solve(S, j, CC[j], thermal.enthalpy_trapezoid_args_1(thr, kinr, 0, T[j], xa, h, SA[j], SM[j],
+                                                                              P, G), thr.latent_heat_J[0], xa)
                 _enthalpy(S, Q, I, vector)
                 if stage == 0:
                     for j in range(n):  # the predictor's T and xi; the Churchill-Chu coefficient at its midpoint
