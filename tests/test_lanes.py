@@ -212,3 +212,12 @@ def test_lane_stages_compile_to_packed_avx2(tmp_path):
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, check=True).stdout
     counts = dict(line.split() for line in out.strip().splitlines())
     assert int(counts["_stage1"]) > 200 and int(counts["_stage2"]) > 100, counts
+
+
+def test_vector_math_off_has_a_cache_of_its_own():
+    # code cached with libmvec's calls, loaded where SMA_GRIP_VECTOR_MATH=0 leaves libmvec
+    # unloaded, crashed on its unresolved symbols: the two settings must not share a cache
+    from sma_grip_env.physics import _jit
+    on, off = _jit._source_hash({}), _jit._source_hash({"SMA_GRIP_VECTOR_MATH": "0"})
+    assert on != off
+    assert _jit._source_hash({"SMA_GRIP_VECTOR_MATH": "1"}) == on

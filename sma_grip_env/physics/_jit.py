@@ -8,7 +8,8 @@ Cache: numba's on-disk cache only checks the source file of the function it comp
 the modules that function calls, so after an edit of, say, ``physics/thermal.py`` a cached
 ``system._step_kernel`` would silently run the old equations. The cache therefore lives in
 a folder keyed by a hash of every source file of the package (``__pycache__/numba-<hash>``
-next to this package); an explicit ``NUMBA_CACHE_DIR`` is respected as given.
+next to this package; with ``SMA_GRIP_VECTOR_MATH=0`` a folder of its own); an explicit
+``NUMBA_CACHE_DIR`` is respected as given.
 """
 
 import hashlib
@@ -18,12 +19,17 @@ from pathlib import Path
 import numba as nb
 
 
-def _source_hash() -> str:
+def _source_hash(environ=os.environ) -> str:
     h = hashlib.sha256()
     root = Path(__file__).resolve().parents[1]
     for path in sorted(root.rglob("*.py")):
         h.update(str(path.relative_to(root)).encode())
         h.update(path.read_bytes())
+    # code compiled with libmvec's calls (physics.vecmath) is not the code compiled without
+    # them: loaded where SMA_GRIP_VECTOR_MATH=0 left libmvec unloaded, it would call unresolved
+    # symbols
+    if environ.get("SMA_GRIP_VECTOR_MATH", "1") == "0":
+        h.update(b"SMA_GRIP_VECTOR_MATH=0")
     return h.hexdigest()[:16]
 
 
