@@ -14,7 +14,7 @@ makes sub-env i identical to ``SMAGripEnv`` reset with seed ``s + i``.
 Lanes: from :data:`~sma_grip_env.envs.lanes.MIN_ENVS` (32) envs the step runs the envs in
 lock-step blocks (:mod:`sma_grip_env.envs.lanes`, docs/model.md §5.3), where the block's
 transcendentals come from glibc's vector math library: a sub-env then follows the single env
-to ~1e-13 of each quantity (a few ulp per transcendental), not bit for bit, and the same
+to ~3e-13 of each quantity's scale (a few ulp per transcendental), not bit for bit, and the same
 sub-env gives the same numbers in any batch of 32 or more, threaded or not.
 ``SMA_GRIP_VECTOR_MATH=0`` (set before the import) keeps the scalar libm: bit for bit the
 single env again. The quasi-static scene and integrators other than ROS2 run env by env.
