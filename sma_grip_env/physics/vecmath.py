@@ -84,37 +84,6 @@ def _packed4(name: str):
     return packed
 
 
-if AVAILABLE:
-    _cos4, _sin4, _expm1_4 = _packed4("cos"), _packed4("sin"), _packed4("expm1")
-    _exp4, _log4, _log1p4 = _packed4("exp"), _packed4("log"), _packed4("log1p")
-else:  # never called (vector is ANDed with AVAILABLE below); the scalar forms keep the code typable
-    @njit
-    def _cos4(a, b, c, d):
-        return math.cos(a), math.cos(b), math.cos(c), math.cos(d)
-
-    @njit
-    def _sin4(a, b, c, d):
-        return math.sin(a), math.sin(b), math.sin(c), math.sin(d)
-
-    @njit
-    def _expm1_4(a, b, c, d):
-        return math.expm1(a), math.expm1(b), math.expm1(c), math.expm1(d)
-
-    @njit
-    def _exp4(a, b, c, d):
-        return math.exp(a), math.exp(b), math.exp(c), math.exp(d)
-
-    @njit
-    def _log4(a, b, c, d):
-        return math.log(a), math.log(b), math.log(c), math.log(d)
-
-    @njit
-    def _log1p4(a, b, c, d):
-        return math.log1p(a), math.log1p(b), math.log1p(c), math.log1p(d)
-
-_VECTOR = AVAILABLE
-
-
 class Fn(enum.IntEnum):
     """The functions :func:`map_into` applies."""
 
@@ -141,19 +110,27 @@ def _scalar(fn, x):
     return math.log1p(x)
 
 
-@njit_inline
-def _packed(fn, a, b, c, d):
-    if fn == Fn.cos:
-        return _cos4(a, b, c, d)
-    if fn == Fn.sin:
-        return _sin4(a, b, c, d)
-    if fn == Fn.expm1_abs:
-        return _expm1_4(abs(a), abs(b), abs(c), abs(d))
-    if fn == Fn.exp:
-        return _exp4(a, b, c, d)
-    if fn == Fn.log:
-        return _log4(a, b, c, d)
-    return _log1p4(a, b, c, d)
+if AVAILABLE:
+    _cos4, _sin4, _expm1_4 = _packed4("cos"), _packed4("sin"), _packed4("expm1")
+    _exp4, _log4, _log1p4 = _packed4("exp"), _packed4("log"), _packed4("log1p")
+
+    @njit_inline
+    def _packed(fn, a, b, c, d):
+        if fn == Fn.cos:
+            return _cos4(a, b, c, d)
+        if fn == Fn.sin:
+            return _sin4(a, b, c, d)
+        if fn == Fn.expm1_abs:
+            return _expm1_4(abs(a), abs(b), abs(c), abs(d))
+        if fn == Fn.exp:
+            return _exp4(a, b, c, d)
+        if fn == Fn.log:
+            return _log4(a, b, c, d)
+        return _log1p4(a, b, c, d)
+else:  # never called (map_span ANDs vector with AVAILABLE); the scalar form keeps the code typable
+    @njit_inline
+    def _packed(fn, a, b, c, d):
+        return _scalar(fn, a), _scalar(fn, b), _scalar(fn, c), _scalar(fn, d)
 
 
 @njit
@@ -169,7 +146,7 @@ def map_span(fn, x, i, out, o, n, vector):
     not overlap), without slicing the arrays: with ``vector``, libmvec four at a time where
     :data:`AVAILABLE` and the scalar libm for the tail; else the scalar libm throughout."""
     k0 = 0
-    if vector and _VECTOR:
+    if vector and AVAILABLE:
         n4 = n - n % 4
         for k in range(0, n4, 4):
             a, b = np.uint64(i + k), np.uint64(o + k)
