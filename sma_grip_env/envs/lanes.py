@@ -142,12 +142,15 @@ R_NPH = R_NSC + 1
 R_NPC = R_NPH + 1
 N_ROWS = R_NPC + 1
 
-# the rows of _enthalpy's compacted Newton iterations (the lanes still solving, in Q): the
-# solve's arguments as in R_NE.., T and the curves, the bracket, the tolerance, whether it still
-# iterates, the residual, the branch slope's (w, s, pi s -> sin), the curves' s and pi s -> cos
+# the rows of _enthalpy's compacted Newton iterations (the lanes still solving, in Q): first the
+# rows a lane carries into its next iteration (N_Q_KEEP: moved when the lanes before it stop) — the
+# solve's arguments as in R_NE.., T, the bracket, the tolerance, the residual, the branch slope's
+# (w, s, pi s -> sin) —, then the rows each iteration rewrites: xi and the curves, their s and
+# pi s -> cos, whether the lane stops
 Q_E, Q_C, Q_ML, Q_XP, Q_AS, Q_AF, Q_MS, Q_MF = 0, 1, 2, 3, 4, 5, 6, 7
-Q_T, Q_X, Q_XH, Q_XC, Q_A, Q_B, Q_TOL, Q_ACT = 8, 9, 10, 11, 12, 13, 14, 15
-Q_F, Q_W, Q_SS, Q_SN, Q_SH, Q_SC, Q_PH, Q_PC = 16, 17, 18, 19, 20, 21, 22, 23
+Q_T, Q_A, Q_B, Q_TOL, Q_F, Q_W, Q_SS, Q_SN = 8, 9, 10, 11, 12, 13, 14, 15
+N_Q_KEEP = 16
+Q_X, Q_XH, Q_XC, Q_SH, Q_SC, Q_PH, Q_PC, Q_STOP = 16, 17, 18, 19, 20, 21, 22, 23
 N_Q = 24
 
 
@@ -391,8 +394,10 @@ def _enthalpy(S, Q, I, vector):
     (arguments in rows R_NE.., result T, xi in rows R_NT, R_NX): the start for the block, the
     cosines of its two curves over it (libmvec with ``vector``); then the lanes that iterate
     (a wire inside its transformation band) copied to the front of ``Q`` and iterated there in
-    lock-step, each to its own stop, the sines and cosines of each iteration over those lanes
-    only; their results copied back. The same operations per lane as the scalar solve."""
+    lock-step, the sines and cosines of each iteration over those lanes only; a lane that stops
+    returns its result at once and the lanes after it move up over it (the iterations run over
+    the lanes still solving: at 1024 envs the slowest lane of a block took about twice the
+    iterations of the mean, docs/benchmarks.md). The same operations per lane as the scalar solve."""
     n_band = 0
     for j0 in range(LANES):
         j = np.uint64(j0)
@@ -421,37 +426,43 @@ def _enthalpy(S, Q, I, vector):
             Q[_a(Q_T, k)], Q[_a(Q_X, k)], Q[_a(Q_XH, k)], Q[_a(Q_XC, k)] = S[_a(R_NT, j)], x, xh, xc
             Q[_a(Q_A, k)], Q[_a(Q_B, k)], Q[_a(Q_TOL, k)] = thermal.enthalpy_bracket_1(S[_a(R_NE, j)],
                                                                                      S[_a(R_NC, j)], mL)
-            Q[_a(Q_ACT, k)] = 1.0
             m += 1
-    if m == 0:
-        return
     for _ in range(thermal.ENTHALPY_SOLVE_MAX_ITER):
-        n_act = 0
-        for k0 in range(m):  # the residual and the bracket; the branch slope's argument
+        if m == 0:
+            return
+        for k0 in range(m):  # the residual and the bracket; the branch slope's argument (packed)
             k = np.uint64(k0)
-            T, x, E, C, mL = Q[_a(Q_T, k)], Q[_a(Q_X, k)], Q[_a(Q_E, k)], Q[_a(Q_C, k)], Q[_a(Q_ML, k)]
-            act = Q[_a(Q_ACT, k)] > 0.0
-            f, a, b, stop = thermal.enthalpy_residual_1(T, x, E, C, mL, Q[_a(Q_A, k)], Q[_a(Q_B, k)],
-                                                        Q[_a(Q_TOL, k)])
+            T = Q[_a(Q_T, k)]
+            f, a, b, stop = thermal.enthalpy_residual_1(T, Q[_a(Q_X, k)], Q[_a(Q_E, k)], Q[_a(Q_C, k)],
+                                                        Q[_a(Q_ML, k)], Q[_a(Q_A, k)], Q[_a(Q_B, k)], Q[_a(Q_TOL, k)])
             w, sl = kn.branch_slope_arg_1(T, Q[_a(Q_XP, k)], Q[_a(Q_XH, k)], Q[_a(Q_XC, k)], Q[_a(Q_AS, k)],
                                           Q[_a(Q_AF, k)], Q[_a(Q_MS, k)], Q[_a(Q_MF, k)])
-            go = act and not stop
-            Q[_a(Q_F, k)] = f
-            Q[_a(Q_A, k)] = a if act else Q[_a(Q_A, k)]
-            Q[_a(Q_B, k)] = b if act else Q[_a(Q_B, k)]
-            Q[_a(Q_ACT, k)] = 1.0 if go else 0.0
+            Q[_a(Q_F, k)], Q[_a(Q_A, k)], Q[_a(Q_B, k)], Q[_a(Q_STOP, k)] = f, a, b, 1.0 if stop else 0.0
             Q[_a(Q_W, k)], Q[_a(Q_SS, k)], Q[_a(Q_SN, k)] = w, sl, math.pi * sl
-            n_act += 1 if go else 0
-        if n_act == 0:
-            break
+        # the lanes that stop return T and xi; the others move up, in order, over them (so that
+        # the iteration's rest and its transcendentals run over the lanes still solving only)
+        w = 0
+        for k0 in range(m):
+            k = np.uint64(k0)
+            if Q[_a(Q_STOP, k)] > 0.0:
+                j = np.uint64(I[k0])
+                S[_a(R_NT, j)], S[_a(R_NX, j)] = Q[_a(Q_T, k)], Q[_a(Q_X, k)]
+                continue
+            if w != k0:
+                kw = np.uint64(w)
+                for r in range(N_Q_KEEP):
+                    Q[_a(r, kw)] = Q[_a(r, k)]
+                I[w] = I[k0]
+            w += 1
+        m = w
+        if m == 0:
+            return
         vm.map_span(vm.Fn.sin, Q, _a(Q_SN, 0), Q, _a(Q_SN, 0), m, vector)
         for k0 in range(m):  # the Newton step; the curves' arguments at the new T
             k = np.uint64(k0)
-            go = Q[_a(Q_ACT, k)] > 0.0
             slope = kn.cosine_slope_from_1(Q[_a(Q_W, k)], Q[_a(Q_SS, k)], Q[_a(Q_SN, k)])
             T = thermal.enthalpy_newton_1(Q[_a(Q_T, k)], Q[_a(Q_F, k)], Q[_a(Q_C, k)], Q[_a(Q_ML, k)], slope,
                                           Q[_a(Q_A, k)], Q[_a(Q_B, k)])
-            T = T if go else Q[_a(Q_T, k)]
             sh, sc = kn.cosine_curve_arg_1(T, Q[_a(Q_AS, k)], Q[_a(Q_AF, k)]), kn.cosine_curve_arg_1(
                 T, Q[_a(Q_MF, k)], Q[_a(Q_MS, k)])
             Q[_a(Q_T, k)], Q[_a(Q_SH, k)], Q[_a(Q_SC, k)] = T, sh, sc
@@ -460,14 +471,10 @@ def _enthalpy(S, Q, I, vector):
         vm.map_span(vm.Fn.cos, Q, _a(Q_PC, 0), Q, _a(Q_PC, 0), m, vector)
         for k0 in range(m):  # xi and the curves at the new T
             k = np.uint64(k0)
-            go = Q[_a(Q_ACT, k)] > 0.0
             xh = kn.cosine_curve_from_1(Q[_a(Q_SH, k)], Q[_a(Q_PH, k)])
             xc = kn.cosine_curve_from_1(Q[_a(Q_SC, k)], Q[_a(Q_PC, k)])
-            x = min(max(Q[_a(Q_XP, k)], xh), xc)
-            Q[_a(Q_X, k)] = x if go else Q[_a(Q_X, k)]
-            Q[_a(Q_XH, k)] = xh if go else Q[_a(Q_XH, k)]
-            Q[_a(Q_XC, k)] = xc if go else Q[_a(Q_XC, k)]
-    for k0 in range(m):
+            Q[_a(Q_X, k)], Q[_a(Q_XH, k)], Q[_a(Q_XC, k)] = min(max(Q[_a(Q_XP, k)], xh), xc), xh, xc
+    for k0 in range(m):  # (the iterations ran out: the solve returns where it stands)
         k = np.uint64(k0)
         j = np.uint64(I[k0])
         S[_a(R_NT, j)], S[_a(R_NX, j)] = Q[_a(Q_T, k)], Q[_a(Q_X, k)]
