@@ -14,7 +14,7 @@ from gymnasium.vector import AutoresetMode
 import sma_grip_env  # noqa: F401
 from conftest import make_registered_env
 from sma_grip_env.envs.grip_env import SMAGripEnv
-from sma_grip_env.envs.vector_env import SMAGripVectorEnv
+from sma_grip_env.envs.vector_env import SMAGripVectorEnv, add_infos
 
 RTOL = ATOL = 1e-6
 # Temperatures chosen so that, in a short episode, the full-current sub-env hits the
@@ -161,6 +161,47 @@ def test_vector_autoreset_reports_sampled_parameters():
     assert "sampled_parameters" in vinfo
     for k, v in info["sampled_parameters"].items():
         assert vinfo["sampled_parameters"][k][0] == v
+
+
+def _same_infos(a, b, path=""):
+    assert list(a) == list(b), path  # the same keys in the same order
+    for k in a:
+        if isinstance(a[k], dict):
+            _same_infos(a[k], b[k], f"{path}/{k}")
+            continue
+        assert type(a[k]) is type(b[k]) and a[k].dtype == b[k].dtype and a[k].shape == b[k].shape, f"{path}/{k}"
+        if a[k].dtype == object:
+            for u, v in zip(a[k], b[k]):
+                assert (u is None and v is None) or np.array_equal(u, v), f"{path}/{k}"
+        else:
+            assert np.array_equal(a[k], b[k]), f"{path}/{k}"
+
+
+def test_add_infos_is_gymnasiums_add_info_env_by_env():
+    """vector_env.add_infos against Gymnasium's VectorEnv._add_info called for each env in turn:
+    nested dicts, keys some envs lack, Python and numpy scalars, arrays, objects, final_obs,
+    and infos that already hold some of the keys."""
+    n = 7
+    ref_env = SMAGripVectorEnv(num_envs=n)
+    rng = np.random.default_rng(0)
+    idx = [5, 1, 2, 6]
+    env_infos = []
+    for k, i in enumerate(idx):
+        d = {"final_obs": rng.random(3).astype(np.float32),
+             "final_info": {"cost": np.float64(rng.random()), "phase": np.int64(k), "steps": int(k + 1),
+                            "ok": bool(k % 2), **({"cycle": {"t": float(k)}} if k != 1 else {})},
+             "tag": f"env{i}", "vec": rng.random(2)}
+        if k >= 2:
+            d["late"] = 1.5 * k
+        env_infos.append(d)
+    start = {"cost": np.arange(n, dtype=float), "_cost": np.ones(n, bool), "final_info": {}}
+    for pre in ({}, start):
+        expected = {k: (dict(v) if isinstance(v, dict) else v.copy()) for k, v in pre.items()}
+        for i, d in zip(idx, env_infos):
+            expected = ref_env._add_info(expected, d, i)
+        got = add_infos({k: (dict(v) if isinstance(v, dict) else v.copy()) for k, v in pre.items()}, env_infos, idx, n)
+        _same_infos(got, expected)
+    assert add_infos({}, [], [], n) == {}
 
 
 def test_vector_env_metadata_and_spaces():

@@ -315,6 +315,28 @@ def env_observe(P, Pe, X, XI, idx, obs):
                              obs[e])
 
 
+STEP_COLUMNS = (tk.O_REWARD, tk.O_COST, tk.O_EPISODE_COST, tk.O_CURRENT, tk.O_TEMPERATURE_C)
+"""The outputs :func:`step_columns` gathers, in its rows' order."""
+
+
+@njit
+def step_columns(X, cols, flags):
+    """A vector step's returns gathered from the output rows into contiguous rows: ``cols``
+    (5, B) float the outputs :data:`STEP_COLUMNS`, ``flags`` (3, B) bool terminated, truncated
+    and cycle done; returns (envs whose episode ended, envs whose cycle completed). One pass
+    instead of a strided numpy copy or comparison per output (~1.5 us each at 1024 envs)."""
+    n_done = n_cycle = 0
+    for e in range(X.shape[0]):
+        o = X[e, X_OUT:]
+        for r in range(len(STEP_COLUMNS)):
+            cols[r, e] = o[STEP_COLUMNS[r]]
+        term, trunc, cyc = o[tk.O_TERMINATED] > 0.5, o[tk.O_TRUNCATED] > 0.5, o[tk.O_CYCLE_DONE] > 0.5
+        flags[0, e], flags[1, e], flags[2, e] = term, trunc, cyc
+        n_done += 1 if term or trunc else 0
+        n_cycle += 1 if cyc else 0
+    return n_done, n_cycle
+
+
 class Buffers(NamedTuple):
     """The preallocated arrays of a batch of envs (:func:`views` gives State / Book views)."""
 

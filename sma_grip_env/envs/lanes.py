@@ -457,7 +457,9 @@ def _enthalpy(S, Q, I, vector):
         m = w
         if m == 0:
             return
-        vm.map_span(vm.Fn.sin, Q, _a(Q_SN, 0), Q, _a(Q_SN, 0), m, vector)
+        m4 = (m + 3) // 4 * 4  # (libmvec for every lane: the lanes up to m4 hold finite values, Q's zeros
+        # or lanes moved up)
+        vm.map_span(vm.Fn.sin, Q, _a(Q_SN, 0), Q, _a(Q_SN, 0), m4, vector)
         for k0 in range(m):  # the Newton step; the curves' arguments at the new T
             k = np.uint64(k0)
             slope = kn.cosine_slope_from_1(Q[_a(Q_W, k)], Q[_a(Q_SS, k)], Q[_a(Q_SN, k)])
@@ -467,8 +469,8 @@ def _enthalpy(S, Q, I, vector):
                 T, Q[_a(Q_MF, k)], Q[_a(Q_MS, k)])
             Q[_a(Q_T, k)], Q[_a(Q_SH, k)], Q[_a(Q_SC, k)] = T, sh, sc
             Q[_a(Q_PH, k)], Q[_a(Q_PC, k)] = math.pi * sh, math.pi * sc
-        vm.map_span(vm.Fn.cos, Q, _a(Q_PH, 0), Q, _a(Q_PH, 0), m, vector)
-        vm.map_span(vm.Fn.cos, Q, _a(Q_PC, 0), Q, _a(Q_PC, 0), m, vector)
+        vm.map_span(vm.Fn.cos, Q, _a(Q_PH, 0), Q, _a(Q_PH, 0), m4, vector)
+        vm.map_span(vm.Fn.cos, Q, _a(Q_PC, 0), Q, _a(Q_PC, 0), m4, vector)
         for k0 in range(m):  # xi and the curves at the new T
             k = np.uint64(k0)
             xh = kn.cosine_curve_from_1(Q[_a(Q_SH, k)], Q[_a(Q_PH, k)])
@@ -525,7 +527,7 @@ def _lanes(lo, hi, Pe, X, XI, obs, fm, fo, tkk, stp, vector):
     gh = ROS2_GAMMA * h
     per_env = Pe.shape[1] > 1
     S = np.zeros(N_ROWS * LANES)
-    Q = np.empty(N_Q * LANES)
+    Q = np.zeros(N_Q * LANES)
     I = np.empty(LANES, dtype=np.int64)
     # the per-env values, rows of one array (one allocation): T at the sub-step, at the step's
     # start, the excursion there, the current, the Joule heat; the stress shifts; the enthalpy

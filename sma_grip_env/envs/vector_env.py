@@ -46,6 +46,44 @@ from . import kernel as K
 from . import task as tk
 from .observation import obs_bounds
 
+def add_infos(infos: dict[str, Any], env_infos: list[dict[str, Any]], idx, num_envs: int) -> dict[str, Any]:
+    """Gymnasium's ``VectorEnv._add_info`` of ``env_infos[k]`` for env ``idx[k]``, for every k in
+    turn, done key by key over all of them (the same arrays, dtypes, masks and key order;
+    tests/test_vector_env.py compares the two). One ``_add_info`` per env was a third of a step
+    in which a thousand envs ended their episodes."""
+    keys: dict[str, None] = {}
+    for d in env_infos:
+        keys.update(dict.fromkeys(d))
+    for key in keys:
+        rows = [(i, d[key]) for i, d in zip(idx, env_infos) if key in d]
+        at = [i for i, _ in rows]
+        first = rows[0][1]
+        if key == "final_obs":
+            array = infos["final_obs"] if "final_obs" in infos else np.full(num_envs, fill_value=None, dtype=object)
+            for i, v in rows:
+                array[i] = v
+        elif isinstance(first, dict):
+            array = add_infos(infos.get(key, {}), [v for _, v in rows], at, num_envs)
+        else:
+            if key in infos:
+                array = infos[key]
+            elif type(first) in (int, float, bool) or issubclass(type(first), np.number):
+                array = np.zeros(num_envs, dtype=type(first))
+            elif isinstance(first, np.ndarray):
+                array = np.zeros((num_envs, *first.shape), dtype=first.dtype)
+            else:
+                array = np.full(num_envs, fill_value=None, dtype=object)
+            if array.dtype == object:
+                for i, v in rows:
+                    array[i] = v
+            else:
+                array[at] = [v for _, v in rows]
+        mask = infos.get(f"_{key}", np.zeros(num_envs, dtype=np.bool_))
+        mask[at] = True
+        infos[key], infos[f"_{key}"] = array, mask
+    return infos
+
+
 class SMAGripVectorEnv(core.BufferViews, VectorEnv):
     """Batched SMAGrip (see :class:`~sma_grip_env.envs.grip_env.SMAGripEnv` for the task)."""
 
@@ -81,6 +119,8 @@ class SMAGripVectorEnv(core.BufferViews, VectorEnv):
         self._buf = K.new_buffers(num_envs, self.config.markov_observation)
         self._views = K.views(self._buf)   # State / Book views of the buffers (follow every step)
         self._Pe = self._core.nominal_set   # (kernel.ENV rows, 1 or num_envs): the envs' parameter sets
+        self._cols = np.empty((len(K.STEP_COLUMNS), num_envs))  # a step's returns (kernel.step_columns)
+        self._flags = np.empty((3, num_envs), dtype=bool)
 
     @property
     def presets(self) -> tuple:
@@ -138,10 +178,8 @@ class SMAGripVectorEnv(core.BufferViews, VectorEnv):
             if s is not None or self.state is None:
                 self._rngs[i] = seeding.np_random(s)[0]
         self._reset_envs(np.arange(self.num_envs), options or {})
-        infos: dict[str, Any] = {}
-        for i in range(self.num_envs):
-            if self._sampled[i]:
-                infos = self._add_info(infos, {"sampled_parameters": dict(self._sampled[i])}, i)
+        idx = [i for i in range(self.num_envs) if self._sampled[i]]
+        infos = add_infos({}, [{"sampled_parameters": dict(self._sampled[i])} for i in idx], idx, self.num_envs)
         return self._buf.obs.copy(), infos
 
     def step(self, actions):
@@ -155,25 +193,29 @@ class SMAGripVectorEnv(core.BufferViews, VectorEnv):
                 raise ValueError(f"action must be finite, got {np.asarray(actions).tolist()}")
             raise K.non_finite_error()
         out = buf.out
-        current = out[:, tk.O_CURRENT].copy()
+        n_done, n_cycle = K.step_columns(buf.X, self._cols, self._flags)
+        reward, cost, episode_cost, current, temperature_C = self._cols.copy()  # (rows of one new array)
+        terminated, truncated, cycle_done = self._flags.copy()
         self.last_current_A = current
-        terminated = out[:, tk.O_TERMINATED] > 0.5
-        truncated = out[:, tk.O_TRUNCATED] > 0.5
         obs = buf.obs.copy()
-        infos: dict[str, Any] = {"cost": out[:, tk.O_COST].copy(), "episode_cost": out[:, tk.O_EPISODE_COST].copy(),
-                                 "current_A": current.copy(), "temperature_C": out[:, tk.O_TEMPERATURE_C].copy()}
-        for i in np.flatnonzero(out[:, tk.O_CYCLE_DONE] > 0.5):
-            infos = self._add_info(infos, {"cycle": dict(zip(tk.METRICS, out[i, tk.O_METRICS:].tolist()))}, i)
+        infos: dict[str, Any] = {"cost": cost, "episode_cost": episode_cost, "current_A": current.copy(),
+                                 "temperature_C": temperature_C}
+        if n_cycle:
+            idx = np.flatnonzero(cycle_done).tolist()
+            infos = add_infos(infos, [{"cycle": dict(zip(tk.METRICS, out[i, tk.O_METRICS:].tolist()))} for i in idx],
+                              idx, self.num_envs)
+        if not n_done:
+            return obs, reward, terminated, truncated, infos
         done = np.flatnonzero(terminated | truncated)
-        if len(done):
-            finals = {i: tk.step_info(self.book, out[i].tolist(), i, True) for i in done}
-            final_obs = obs[done].copy()
-            self._reset_envs(done, {})
-            obs[done] = buf.obs[done]
-            for j, i in enumerate(done):
-                extra = {"sampled_parameters": dict(self._sampled[i])} if self._sampled[i] else {}
-                infos = self._add_info(infos, {"final_obs": final_obs[j], "final_info": finals[i], **extra}, i)
-        return obs, out[:, tk.O_REWARD].copy(), terminated, truncated, infos
+        finals = [tk.step_info(self.book, out[i].tolist(), i, True) for i in done]
+        final_obs = obs[done].copy()
+        self._reset_envs(done, {})
+        obs[done] = buf.obs[done]
+        idx = done.tolist()
+        infos = add_infos(infos, [{"final_obs": final_obs[j], "final_info": finals[j],
+                                   **({"sampled_parameters": dict(self._sampled[i])} if self._sampled[i] else {})}
+                                  for j, i in enumerate(idx)], idx, self.num_envs)
+        return obs, reward, terminated, truncated, infos
 
     def render(self):
         if self.render_mode != "rgb_array":
