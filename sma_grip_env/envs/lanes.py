@@ -153,6 +153,10 @@ N_Q_KEEP = 16
 Q_X, Q_XH, Q_XC, Q_SH, Q_SC, Q_PH, Q_PC, Q_STOP = 16, 17, 18, 19, 20, 21, 22, 23
 N_Q = 24
 
+# rows of _lanes' per-env values V that _solve_args reads or writes (T, the current, the stress
+# shifts, the enthalpy step's G at its start, xi of its predictor, T, P and G at its midpoint)
+V_T, V_CUR, V_SA, V_SM, V_G0, V_XP, V_TM, V_PM, V_GM = 0, 3, 5, 6, 7, 8, 9, 10, 11
+
 
 @intrinsic
 def _borrowed(typingctx, arr):
@@ -482,6 +486,37 @@ def _enthalpy(S, Q, I, vector):
         S[_a(R_NT, j)], S[_a(R_NX, j)] = Q[_a(Q_T, k)], Q[_a(Q_X, k)]
 
 
+@njit_inline
+def _shift_args(S, j, real, thr, kinr, V, CC, linear):
+    """Lane j's stress shifts (V's rows SA, SM) from the tendon force in rows R_FR.., whether its
+    enthalpy step takes Churchill-Chu (``CC[j]``, False past the batch: ``real``) and then the
+    arguments of the coefficient's logarithms at its T (rows R_CA, R_CB; 1 and the diameter 1
+    where not). Selects, no branches: the loop over the block packs."""
+    _, _, V[V_SA, j], V[V_SM, j] = sy.stress_shift_from_1(kinr, 0, sy.shifts_1(kinr, 0), (
+        S[_a(R_FR, j)], S[_a(R_FR + 1, j)], S[_a(R_FR + 2, j)], S[_a(R_FR + 3, j)]))
+    cc = real & (not linear) & (thr.convection == thermal.Convection.churchill_chu)
+    ca, cb = thermal.churchill_chu_logs_1(V[V_T, j], thr.T_amb_K[0], thr.d_m[0])
+    CC[j] = cc
+    S[_a(R_CA, j)], S[_a(R_CB, j)], S[_a(R_D, j)] = (ca, cb, thr.d_m[0]) if cc else (1.0, 1.0, 1.0)
+
+
+@njit_inline
+def _solve_args(S, j, stage, thr, kinr, h, V, cc):
+    """Lane j's enthalpy solve arguments (:func:`_put_solve`) for the predictor (``stage`` 0: P and
+    G at the sub-step's start, G kept as G0) or the corrector (1: at the predictor's midpoint),
+    P and G kept in V's rows PM, GM (the rows of :func:`_lanes`). Selects, no branches: the loop
+    over the block packs."""
+    T, CUR, SA, SM, XP, TM = V[V_T, j], V[V_CUR, j], V[V_SA, j], V[V_SM, j], V[V_XP, j], V[V_TM, j]
+    xa = S[_a(R_XA, j)]
+    first = stage == 0
+    G = thermal.conductance_from_1(thr, 0, T if first else TM, S[_a(R_H, j)])
+    P = CUR * CUR * thermal.resistance_1(thr, 0, xa if first else 0.5 * (xa + XP))
+    V[V_G0, j] = G if first else V[V_G0, j]
+    V[V_PM, j], V[V_GM, j] = P, G
+    _put_solve(S, j, cc, thermal.enthalpy_trapezoid_args_1(thr, kinr, 0, T, xa, h, SA, SM, P, G), thr.latent_heat_J[0],
+               xa)
+
+
 @njit
 def _stage1(S, h, gh, fm, coriolis, relax, eyring):
     """Pass 3: ROS2's first stage of every lane (:func:`sma_grip_env.system.finger_step_into`'s
@@ -526,6 +561,7 @@ def _lanes(lo, hi, Pe, X, XI, obs, fm, fo, tkk, stp, vector):
     h = tkk.dt_s / stp.n_substeps
     gh = ROS2_GAMMA * h
     per_env = Pe.shape[1] > 1
+    thr0, kin0 = _env_params(Pe, 0)  # (the parameters of every env where not per_env)
     S = np.zeros(N_ROWS * LANES)
     Q = np.zeros(N_Q * LANES)
     I = np.empty(LANES, dtype=np.int64)
@@ -535,8 +571,8 @@ def _lanes(lo, hi, Pe, X, XI, obs, fm, fo, tkk, stp, vector):
     # current, reward, shaping payback, cost and the force after its last step; the state
     # saved for a split sub-step
     V = np.zeros((26, LANES))  # (LANES columns: a loop over the block reads every lane's)
-    T, T0, EX0, CUR, J, SA, SM, G0, XP, TM, PM, GM = V[0], V[1], V[2], V[3], V[4], V[5], V[6], V[7], V[8], V[9], \
-        V[10], V[11]
+    T, T0, EX0, CUR, J, SA, SM, G0, XP, TM, PM, GM = V[V_T], V[1], V[2], V[V_CUR], V[4], V[V_SA], V[V_SM], V[V_G0], \
+        V[V_XP], V[V_TM], V[V_PM], V[V_GM]
     CUR0, reward, payback, cost, Fend = V[12], V[13], V[14], V[15], V[16]
     SAVE = V[17:]
     B = np.zeros((5, LANES), dtype=np.bool_)  # flags: split, Churchill-Chu, live, cycle done, truncated
@@ -570,33 +606,22 @@ def _lanes(lo, hi, Pe, X, XI, obs, fm, fo, tkk, stp, vector):
             for j in range(LANES):
                 S[_a(R_TXI, j)] = S[_a(R_XA, j)]
             _tendon(S, R_Y, fm, fo)  # at (y, xa): the stress shift's force and ROS2's first stage's
-            for j in range(LANES):
-                ca, cb, d = 1.0, 1.0, 1.0
-                if j < n:
-                    thr, kinr = _env_params(Pe, lo + j if per_env else 0)
-                    _, _, SA[j], SM[j] = sy.stress_shift_from_1(kinr, 0, sy.shifts_1(kinr, 0), (
-                        S[_a(R_FR, j)], S[_a(R_FR + 1, j)], S[_a(R_FR + 2, j)], S[_a(R_FR + 3, j)]))
-                    CC[j] = not stp.linear_thermal and thr.convection == thermal.Convection.churchill_chu
-                    if CC[j]:
-                        ca, cb = thermal.churchill_chu_logs_1(T[j], thr.T_amb_K[0], thr.d_m[0])
-                        d = thr.d_m[0]
-                S[_a(R_CA, j)], S[_a(R_CB, j)], S[_a(R_D, j)] = ca, cb, d
+            if per_env:  # the stress shifts; the Churchill-Chu logarithms' arguments at T
+                for j0 in range(LANES):
+                    thr, kinr = _env_params(Pe, lo + (j0 if j0 < n else 0))
+                    _shift_args(S, np.uint64(j0), j0 < n, thr, kinr, V, CC, stp.linear_thermal)
+            else:
+                for j0 in range(LANES):
+                    _shift_args(S, np.uint64(j0), j0 < n, thr0, kin0, V, CC, stp.linear_thermal)
             _churchill_chu(S, vector)
             for stage in range(2):  # the enthalpy step's predictor (P and G at its start), then its corrector
-                for j0 in range(LANES):  # (at the midpoint): the solve's arguments, for every lane (the
-                    j = np.uint64(j0)    # lanes past n, and the other thermal laws', are not read)
-                    thr, kinr = _env_params(Pe, (lo + (j0 if j0 < n else 0)) if per_env else 0)
-                    xa = S[_a(R_XA, j)]
-                    if stage == 0:
-                        G = thermal.conductance_from_1(thr, 0, T[j], S[_a(R_H, j)])
-                        P = CUR[j] * CUR[j] * thermal.resistance_1(thr, 0, xa)
-                        G0[j] = G
-                    else:
-                        P = CUR[j] * CUR[j] * thermal.resistance_1(thr, 0, 0.5 * (xa + XP[j]))
-                        G = thermal.conductance_from_1(thr, 0, TM[j], S[_a(R_H, j)])
-                    PM[j], GM[j] = P, G
-                    _put_solve(S, j, CC[j], thermal.enthalpy_trapezoid_args_1(thr, kinr, 0, T[j], xa, h, SA[j], SM[j],
-                                                                              P, G), thr.latent_heat_J[0], xa)
+                if per_env:  # (at the midpoint): the solve's arguments for every lane (the lanes past n,
+                    for j0 in range(LANES):  # and the other thermal laws', are not read)
+                        thr, kinr = _env_params(Pe, lo + (j0 if j0 < n else 0))
+                        _solve_args(S, np.uint64(j0), stage, thr, kinr, h, V, CC[j0])
+                else:  # (one set: its modes and values outside the loop, which packs)
+                    for j0 in range(LANES):
+                        _solve_args(S, np.uint64(j0), stage, thr0, kin0, h, V, CC[j0])
                 _enthalpy(S, Q, I, vector)
                 if stage == 0:
                     for j in range(n):  # the predictor's T and xi; the Churchill-Chu coefficient at its midpoint
