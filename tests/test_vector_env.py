@@ -181,10 +181,13 @@ def test_add_infos_is_gymnasiums_add_info_env_by_env():
     """vector_env.add_infos against Gymnasium's VectorEnv._add_info called for each env in turn:
     nested dicts, keys some envs lack, Python and numpy scalars, arrays, objects, final_obs,
     and infos that already hold some of the keys."""
-    n = 7
+    for n, idx in ((7, [5, 1, 2, 6]), (50, list(range(49, 9, -1)))):  # (few envs: item by item; many: numpy's)
+        _check_add_infos(n, idx)
+
+
+def _check_add_infos(n, idx):
     ref_env = SMAGripVectorEnv(num_envs=n)
     rng = np.random.default_rng(0)
-    idx = [5, 1, 2, 6]
     env_infos = []
     for k, i in enumerate(idx):
         d = {"final_obs": rng.random(3).astype(np.float32),

@@ -73,13 +73,17 @@ def add_infos(infos: dict[str, Any], env_infos: list[dict[str, Any]], idx, num_e
                 array = np.zeros((num_envs, *first.shape), dtype=first.dtype)
             else:
                 array = np.full(num_envs, fill_value=None, dtype=object)
-            if array.dtype == object:
-                for i, v in rows:
+            if array.dtype == object or len(rows) < 32:  # (item by item: cheaper than numpy's fancy
+                for i, v in rows:                         # indexing for a few envs)
                     array[i] = v
             else:
                 array[at] = [v for _, v in rows]
         mask = infos.get(f"_{key}", np.zeros(num_envs, dtype=np.bool_))
-        mask[at] = True
+        if len(at) < 32:
+            for i in at:
+                mask[i] = True
+        else:
+            mask[at] = True
         infos[key], infos[f"_{key}"] = array, mask
     return infos
 
