@@ -375,15 +375,16 @@ _NEW_BOOK = tk.book_rows(tk.new_book(1, np.zeros(1)))  # a new book's rows (peak
 def put_envs(buf: Buffers, idx, state: S.State) -> None:
     """Write a fresh state (batch len(idx), or 1 for all of them) and a new book
     (:func:`task.new_book`) into envs ``idx``."""
-    X = buf.X
     n = len(idx)
     T = np.asarray(state.T_K, dtype=float)
     m = n if T.size == n else 1
+    rows = np.empty((m, X_ACTION))  # the state and book columns (contiguous: X_BOOK = N_STATE), written at once
     for name, size in STATE_SIZES.items():
         at = _STATE_AT[name]
-        X[idx, at:at + size] = np.asarray(getattr(state, name), dtype=float).reshape(m, size)
-    X[idx, X_BOOK:X_ACTION] = _NEW_BOOK[0]
-    X[idx, X_BOOK + tk.B_PEAK_T] = T.reshape(m)
+        rows[:, at:at + size] = np.asarray(getattr(state, name), dtype=float).reshape(m, size)
+    rows[:, X_BOOK:] = _NEW_BOOK[0]
+    rows[:, X_BOOK + tk.B_PEAK_T] = T.reshape(m)
+    buf.X[idx, :X_ACTION] = rows
     buf.XI[idx] = _NEW_BOOK[1]
 
 

@@ -51,19 +51,28 @@ def add_infos(infos: dict[str, Any], env_infos: list[dict[str, Any]], idx, num_e
     turn, done key by key over all of them (the same arrays, dtypes, masks and key order;
     tests/test_vector_env.py compares the two). One ``_add_info`` per env was a third of a step
     in which a thousand envs ended their episodes."""
-    keys: dict[str, None] = {}
-    for d in env_infos:
-        keys.update(dict.fromkeys(d))
-    for key in keys:
-        rows = [(i, d[key]) for i, d in zip(idx, env_infos) if key in d]
-        at = [i for i, _ in rows]
-        first = rows[0][1]
+    if not env_infos:
+        return infos
+    keys0 = env_infos[0].keys()
+    if all(d.keys() == keys0 for d in env_infos):  # (the usual case: every env has every key, in env 0's order)
+        columns = [(key, idx, [d[key] for d in env_infos]) for key in keys0]
+    else:  # the keys in the order they first appear
+        keys: dict[str, None] = {}
+        for d in env_infos:
+            keys.update(dict.fromkeys(d))
+        columns = []
+        for key in keys:
+            rows = [(i, d[key]) for i, d in zip(idx, env_infos) if key in d]
+            columns.append((key, [i for i, _ in rows], [v for _, v in rows]))
+    for key, at, values in columns:
+        first = values[0]
+        few = len(at) < 32  # (item by item: cheaper than numpy's fancy indexing for a few envs)
         if key == "final_obs":
             array = infos["final_obs"] if "final_obs" in infos else np.full(num_envs, fill_value=None, dtype=object)
-            for i, v in rows:
+            for i, v in zip(at, values):
                 array[i] = v
         elif isinstance(first, dict):
-            array = add_infos(infos.get(key, {}), [v for _, v in rows], at, num_envs)
+            array = add_infos(infos.get(key, {}), values, at, num_envs)
         else:
             if key in infos:
                 array = infos[key]
@@ -73,13 +82,13 @@ def add_infos(infos: dict[str, Any], env_infos: list[dict[str, Any]], idx, num_e
                 array = np.zeros((num_envs, *first.shape), dtype=first.dtype)
             else:
                 array = np.full(num_envs, fill_value=None, dtype=object)
-            if array.dtype == object or len(rows) < 32:  # (item by item: cheaper than numpy's fancy
-                for i, v in rows:                         # indexing for a few envs)
+            if few or array.dtype == object:
+                for i, v in zip(at, values):
                     array[i] = v
             else:
-                array[at] = [v for _, v in rows]
+                array[at] = values
         mask = infos.get(f"_{key}", np.zeros(num_envs, dtype=np.bool_))
-        if len(at) < 32:
+        if few:
             for i in at:
                 mask[i] = True
         else:
