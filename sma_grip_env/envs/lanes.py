@@ -491,7 +491,7 @@ def _shift_args(S, j, real, thr, kinr, V, CC, linear):
     """Lane j's stress shifts (V's rows SA, SM) from the tendon force in rows R_FR.., whether its
     enthalpy step takes Churchill-Chu (``CC[j]``, False past the batch: ``real``) and then the
     arguments of the coefficient's logarithms at its T (rows R_CA, R_CB; 1 and the diameter 1
-    where not). Selects, no branches: the loop over the block packs."""
+    where not). Selects, no branch per lane (the loop over the block was 1-4 % of the kernel)."""
     _, _, V[V_SA, j], V[V_SM, j] = sy.stress_shift_from_1(kinr, 0, sy.shifts_1(kinr, 0), (
         S[_a(R_FR, j)], S[_a(R_FR + 1, j)], S[_a(R_FR + 2, j)], S[_a(R_FR + 3, j)]))
     cc = real & (not linear) & (thr.convection == thermal.Convection.churchill_chu)
@@ -504,8 +504,9 @@ def _shift_args(S, j, real, thr, kinr, V, CC, linear):
 def _solve_args(S, j, stage, thr, kinr, h, V, cc):
     """Lane j's enthalpy solve arguments (:func:`_put_solve`) for the predictor (``stage`` 0: P and
     G at the sub-step's start, G kept as G0) or the corrector (1: at the predictor's midpoint),
-    P and G kept in V's rows PM, GM (the rows of :func:`_lanes`). Selects, no branches: the loop
-    over the block packs."""
+    P and G kept in V's rows PM, GM (the rows of :func:`_lanes`). Selects, no branch per lane: with
+    the parameter set read outside the loop the kernel ran 2-4 % faster than with its reads and
+    branches per lane (docs/benchmarks.md "Lanes, sixth step")."""
     T, CUR, SA, SM, XP, TM = V[V_T, j], V[V_CUR, j], V[V_SA, j], V[V_SM, j], V[V_XP, j], V[V_TM, j]
     xa = S[_a(R_XA, j)]
     first = stage == 0
@@ -619,7 +620,7 @@ def _lanes(lo, hi, Pe, X, XI, obs, fm, fo, tkk, stp, vector):
                     for j0 in range(LANES):  # and the other thermal laws', are not read)
                         thr, kinr = _env_params(Pe, lo + (j0 if j0 < n else 0))
                         _solve_args(S, np.uint64(j0), stage, thr, kinr, h, V, CC[j0])
-                else:  # (one set: its modes and values outside the loop, which packs)
+                else:  # (one set: its modes and values read outside the loop, not per lane)
                     for j0 in range(LANES):
                         _solve_args(S, np.uint64(j0), stage, thr0, kin0, h, V, CC[j0])
                 _enthalpy(S, Q, I, vector)
