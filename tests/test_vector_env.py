@@ -182,19 +182,20 @@ def test_add_infos_is_gymnasiums_add_info_env_by_env():
     nested dicts, keys some envs lack, Python and numpy scalars, arrays, objects, final_obs,
     and infos that already hold some of the keys."""
     for n, idx in ((7, [5, 1, 2, 6]), (50, list(range(49, 9, -1)))):  # (few envs: item by item; many: numpy's)
-        _check_add_infos(n, idx)
+        for ragged in (True, False):  # (some keys missing in some envs; every env with every key)
+            _check_add_infos(n, idx, ragged)
 
 
-def _check_add_infos(n, idx):
+def _check_add_infos(n, idx, ragged):
     ref_env = SMAGripVectorEnv(num_envs=n)
     rng = np.random.default_rng(0)
     env_infos = []
     for k, i in enumerate(idx):
         d = {"final_obs": rng.random(3).astype(np.float32),
              "final_info": {"cost": np.float64(rng.random()), "phase": np.int64(k), "steps": int(k + 1),
-                            "ok": bool(k % 2), **({"cycle": {"t": float(k)}} if k != 1 else {})},
+                            "ok": bool(k % 2), **({"cycle": {"t": float(k)}} if k != 1 or not ragged else {})},
              "tag": f"env{i}", "vec": rng.random(2)}
-        if k >= 2:
+        if k >= 2 or not ragged:
             d["late"] = 1.5 * k
         env_infos.append(d)
     start = {"cost": np.arange(n, dtype=float), "_cost": np.ones(n, bool), "final_info": {}}
