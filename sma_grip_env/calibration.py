@@ -428,7 +428,8 @@ def finger_force_displacement(preset: str | Preset = "default", pull_mm: float =
     y0 = S._pack(rest._replace(q=z.copy(), qd=z.copy(), theta_v=z.copy()), model, 1)[0]
     Y = np.empty((len(t), y0.shape[0]))
     Y[0] = y0
-    _stage_kernel(y0.copy(), u, dt_s, S.n_substeps(dt_s, model), model.finger, fo, True, model.relax, Y)
+    _stage_kernel(y0.copy(), u, dt_s, S.n_substeps(dt_s, model), fg.scalar_model(model.finger), fo, True, model.relax,
+                  Y)  # (the finger in its tuple form, as the env passes it: one compiled finger step for both)
     theta = fg.theta_from_q(Y[:, 0:3])
     exc = fg.tendon_excursion(theta, model.finger)
     F = np.maximum(0.0, (u - exc) / (1.0 / stage_N_m + c_t))

@@ -35,6 +35,7 @@ from scipy.integrate import solve_ivp
 from . import system as S
 from .physics import kinetics as kn
 from .physics import thermal
+from .physics.finger import scalar_model
 from .physics._jit import entry_point, njit
 
 
@@ -88,7 +89,7 @@ def _rhs_shift(t, z, i, th, kin, fm, fo, coriolis, relax):
 def _simulate_shifted(state, segments, t_eval, model, rtol, atol, method):
     out: list[S.State | None] = [None] * len(t_eval)
     z = np.concatenate([[float(state.T_K), float(state.xi)], S._pack(state, model, 1)[0]])
-    args = (model.thermal, model.kinetics, model.finger, model.force, model.scene.coriolis, model.relax)
+    args = (model.thermal, model.kinetics, scalar_model(model.finger), model.force, model.scene.coriolis, model.relax)
     fun = _direct(_rhs_shift, z.size, 0.0, *args)
     for (ta, tb, i) in segments:
         if tb <= ta:
@@ -127,7 +128,7 @@ def simulate_reference(state: S.State, segments, t_eval, model: S.Model, rtol=1e
     z = np.concatenate([[float(state.T_K)], S._pack(state, model, 1)[0]])
     xi_seg = float(state.xi)
     kin = model.kinetics
-    args = (model.thermal, kin, model.finger, model.force, model.scene.coriolis, model.relax)
+    args = (model.thermal, kin, scalar_model(model.finger), model.force, model.scene.coriolis, model.relax)
     fun = _direct(_rhs, z.size, 0.0, xi_seg, *args)
     for (ta, tb, i) in segments:
         if tb <= ta:

@@ -53,12 +53,39 @@ def run_python(code: str, *, drop_display: bool = False, timeout: float = 300.0)
                           text=True, timeout=timeout)
 
 
+# The vector env's batched kernels (the lanes, serial and over threads, and the scalar env step
+# over threads), compiled by a second process beside the controller's warm-up below
+_WARM_BATCHED = """
+from sma_grip_env.envs.vector_env import SMAGripVectorEnv
+for n, parallel in ((64, False), (64, True), (2, True)):
+    venv = SMAGripVectorEnv(num_envs=n, parallel=parallel)
+    venv.reset(seed=0)
+    venv.step(venv.action_space.sample())
+"""
+
+
 def pytest_configure(config):
     """Under pytest-xdist, the controller process compiles the shared numba kernels once (into
     the on-disk cache) before the workers start; otherwise every worker compiles the same
-    kernels at the same time from a cold cache (a fresh clone: +3 min of wall time)."""
+    kernels at the same time from a cold cache (a fresh clone: +3 min of wall time). The numba
+    compile is mostly numba's own typing and lowering (Python, one core: the single env's first
+    step took 188 s cold on a Zen 5 host, 185 s with LLVM at -O1), so the vector env's batched
+    kernels compile in a second process at the same time, on the other core (each process also
+    compiles the finger's equations they share, ~60 s: duplicated, but on a core that would
+    idle). Measured on a fresh clone there: the workers each compiled ~130-150 s of kernels
+    after a 205 s warm-up, 90 s of it the lanes, 45 s each the stability bench's finger step
+    for the array form of the finger model (now the tuple form, which the env compiles)."""
     if hasattr(config, "workerinput") or not getattr(config.option, "numprocesses", None):
         return
+    batched = subprocess.Popen([sys.executable, "-c", _WARM_BATCHED], cwd=str(REPO))
+    try:
+        _warm_up()
+    finally:
+        if batched.wait() != 0:
+            raise RuntimeError("the warm-up of the vector env's batched kernels failed (see above)")
+
+
+def _warm_up():
     import gymnasium as gym
 
     from sma_grip_env import evaluation as ev

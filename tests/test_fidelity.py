@@ -130,9 +130,10 @@ def test_energy_conserved_through_contact():
     fo = S.build_model(THESIS.params, "full").force._replace(delta0_m=0.0)  # thesis law, xi = 0: F = 0
     th0 = fm.contact_angle_rad - np.radians(3.0)
     y0 = np.concatenate([fg.q_from_theta(th0), [4.0, 8.0, 12.0]])  # rad/s, toward the stops
+    fms = fg.scalar_model(fm)  # (the tuple form the env compiles finger_rhs for)
 
     def rhs(t, y):
-        return S.finger_rhs(t, y, 0.0, 0.0, 0.0, 1.0, fm, fo, True, False)
+        return S.finger_rhs(t, y, 0.0, 0.0, 0.0, 1.0, fms, fo, True, False)
 
     sol = solve_ivp(rhs, (0.0, 0.3), y0, method="DOP853", rtol=1e-11, atol=1e-13, t_eval=np.linspace(0, 0.3, 601))
     assert sol.success
@@ -203,10 +204,17 @@ def test_thesis_env_equal_to_the_first_pass():
     """The second-pass physics leaves the pinned `thesis` preset alone: observations and
     rewards of SMAGripThesis-v0 in every scene, 1500 random-action steps across resets, equal
     to those recorded at commit 40b7bab (tests/data/thesis_first_pass.npz, written by that
-    commit's code with the reward defaults of the time, given here explicitly). The float32
-    observations bit for bit; the float64 rewards to round-off since the env's ROS2 solves its
-    stage systems by block elimination instead of a dense LU (docs/model.md §5.3: the same
-    method, W-solves equal to round-off) — 4.4e-16 at most when that changed, so 1e-15 here."""
+    commit's code with the reward defaults of the time, given here explicitly), to round-off.
+    On the machine that recorded it (AVX2) the float32 observations were bit for bit and the
+    float64 rewards within 4.4e-16 (the env's ROS2 solves its stage systems by block elimination
+    instead of a dense LU since: docs/model.md §5.3, W-solves equal to round-off). Where numpy
+    dispatches its float64 transcendentals to AVX-512 loops (SVML's: seen on a Zen 5 host, numpy
+    2.4) the numpy forms that build the model and the start state (the finger's inverse
+    kinematics, the coil's derived quantities) differ from the AVX2 loops by an ulp, and the
+    trajectories by round-off: 2.2e-13 at most in the observations there, all of them passing
+    with numpy's AVX-512 features disabled (NPY_DISABLE_CPU_FEATURES="X86_V4 AVX512_ICL"). So:
+    the observations within 2 float32 ulp (a rounding of float64 values that differ by round-off
+    may flip) or 1e-12, the rewards within 1e-12 — a change of the physics moves them by far more."""
     from pathlib import Path
 
     import gymnasium as gym
@@ -226,8 +234,8 @@ def test_thesis_env_equal_to_the_first_pass():
             if term or trunc:
                 obs, _ = env.reset()
         rows = np.array(rows)
-        np.testing.assert_array_equal(rows[:, :-1], rec[scene][:, :-1], err_msg=scene)
-        np.testing.assert_allclose(rows[:, -1], rec[scene][:, -1], rtol=0.0, atol=1e-15, err_msg=scene)
+        np.testing.assert_allclose(rows[:, :-1], rec[scene][:, :-1], rtol=2.5e-7, atol=1e-12, err_msg=scene)
+        np.testing.assert_allclose(rows[:, -1], rec[scene][:, -1], rtol=0.0, atol=1e-12, err_msg=scene)
 
 
 def test_kernel_applies_the_stress_shift():

@@ -254,7 +254,7 @@ def test_running_ode_is_the_tested_lagrangian(preset):
     rng = np.random.default_rng(5)
     for q, qd, xi in zip(rng.uniform(-1.5, 1.5, (4, 3)), rng.uniform(-20, 20, (4, 3)), (0.0, 0.4, 0.8, 1.0)):
         y = np.concatenate([q, qd])
-        a = S.finger_rhs(0.0, y, xi, xi, 0.0, 1.0, fm, model.force, True, False)[3:6]
+        a = S.finger_rhs(0.0, y, xi, xi, 0.0, 1.0, fg.scalar_model(fm), model.force, True, False)[3:6]
         F = S.tendon(fg.tendon_excursion(fg.theta_from_q(q), fm), xi, model)[0]
         rhs = (fg.tendon_generalized_force(F, fm) - fm.K_abs_Nm_per_rad @ q - fm.B_Nms_per_rad @ qd
                - fg.coriolis(q, qd, fm) - fg.gravity_torque(q, fm))

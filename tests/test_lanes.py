@@ -192,9 +192,11 @@ def test_vecmath_scalar_path_is_libm_and_vector_path_within_4_ulp(name, fn, ref,
 
 @pytest.mark.slow
 @pytest.mark.skipif(not vm.AVAILABLE, reason="libmvec's AVX2 functions are not available here")
-def test_lane_stages_compile_to_packed_avx2(tmp_path):
+def test_lane_stages_compile_to_packed_simd(tmp_path):
     # a fresh compile of the two stages alone (numba keeps no assembly for functions loaded from
-    # its cache), on the default finger with relaxation, Eyring dashpots and Coriolis terms
+    # its cache), on the default finger with relaxation, Eyring dashpots and Coriolis terms: packed
+    # double arithmetic on ymm (AVX2, 4 lanes) or zmm registers (where LLVM targets AVX-512, 8 lanes:
+    # on a Zen 5 host 502 and 347 of them, and none on ymm)
     code = textwrap.dedent("""
         import re, numpy as np
         from sma_grip_env.params.presets import load_preset
@@ -206,7 +208,7 @@ def test_lane_stages_compile_to_packed_avx2(tmp_path):
         L._stage2(S, 0.005, fm, True, True, True)
         for f in (L._stage1, L._stage2):
             asm = f.inspect_asm(f.signatures[0])
-            print(f.__name__, len(re.findall(r"\\bv(?:mul|add|sub|div)pd\\b[^\\n]*ymm", asm)))
+            print(f.__name__, len(re.findall(r"\\bv(?:mul|add|sub|div)pd\\b[^\\n]*[yz]mm", asm)))
     """)
     env = {"NUMBA_CACHE_DIR": str(tmp_path), "PATH": "/usr/bin:/bin"}
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, check=True).stdout

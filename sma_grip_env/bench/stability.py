@@ -44,6 +44,7 @@ from .. import system as S
 from ..params import Preset, load_preset, override
 from ..params.limits import CURRENT_LIMIT_A, TASK, THERMAL
 from ..physics import thermal
+from ..physics.finger import scalar_model
 from ..integrators import Integrator
 from ..physics._jit import njit
 from ..cli import _Parser
@@ -181,7 +182,8 @@ def angle_envelope(model: S.Model, h: float = 1e-4) -> tuple[np.ndarray, np.ndar
         h = min(h, 0.2 / np.max(np.abs(lam)))
         t_unit = float(np.clip(5.0 / np.min(np.abs(lam.real)), 0.05, 0.5))   # ~5 slowest time constants
         for sched in xi_step_schedules(h, t_unit):
-            a, b = _xi_driven(y0, np.ascontiguousarray(sched, dtype=float), h, model.finger, model.force,
+            # (the finger in its tuple form, as the env passes it: one compiled finger step for both)
+            a, b = _xi_driven(y0, np.ascontiguousarray(sched, dtype=float), h, scalar_model(model.finger), model.force,
                               model.scene.coriolis, model.relax)
             lo, hi = np.minimum(lo, a), np.maximum(hi, b)
     m = math.radians(ANGLE_MARGIN_DEG)
@@ -489,7 +491,7 @@ def ray_limit(integrator: str, lam: complex) -> float:
 
 def finger_eigenvalues(model: S.Model, y: np.ndarray, xi: float) -> np.ndarray:
     """Eigenvalues of the finger Jacobian (:func:`system.finger_jac`) at state y and xi."""
-    J = S.finger_jac(0.0, np.ascontiguousarray(y, dtype=float), xi, xi, 0.0, 1.0, model.finger, model.force,
+    J = S.finger_jac(0.0, np.ascontiguousarray(y, dtype=float), xi, xi, 0.0, 1.0, scalar_model(model.finger), model.force,
                      model.scene.coriolis, model.relax)
     return np.linalg.eigvals(J)
 
