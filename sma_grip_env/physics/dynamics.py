@@ -144,6 +144,19 @@ def rhs_t(y, pt, fm, coriolis, relax):
 
 
 @njit
+def point_1(t, y, xi_a, xi_b, t_a, h, fm, fo, relax):
+    """:func:`_point_1` as a compiled call, not inlined: the shared terms for the forms of the
+    right-hand side off the env's step (:func:`finger_rhs`, :func:`finger_jac`,
+    :func:`finger_dfdt`, :func:`finger_stage_1`, :func:`finger_stage_w`: the other integrators,
+    the reference solution, the stability bench and the tests). Inlined, ``_point_1`` (~1,500
+    statements of numba IR with the tendon solve) was typed and lowered again inside each of
+    them, which was most of their cold compile (docs/benchmarks.md, "The cold compile"); the
+    env step's forms (:func:`finger_stage_w_into`, :func:`finger_stage_w_from_into`,
+    :func:`finger_rhs_into`) keep it inlined. The same numbers either way."""
+    return _point_1(t, y, xi_a, xi_b, t_a, h, fm, fo, relax)
+
+
+@njit
 def finger_rhs(t, y, xi_a, xi_b, t_a, h, fm, fo, coriolis, relax):
     """dy/dt of y = (q, q', [theta_v]) (eq. 4.36 + SLS flexures), xi linear over [t_a, t_a + h].
 
@@ -152,7 +165,7 @@ def finger_rhs(t, y, xi_a, xi_b, t_a, h, fm, fo, coriolis, relax):
     theta_v' = (theta - theta_v) / relax_time_s, or the Eyring flow law of
     :func:`physics.finger.maxwell_rate_1` when the preset sets a flow angle.
     """
-    return _rhs_at(y, _point_1(t, y, xi_a, xi_b, t_a, h, fm, fo, relax), fm, coriolis, relax)
+    return _rhs_at(y, point_1(t, y, xi_a, xi_b, t_a, h, fm, fo, relax), fm, coriolis, relax)
 
 
 @njit
@@ -250,7 +263,7 @@ def finger_jac(t, y, xi_a, xi_b, t_a, h, fm, fo, coriolis, relax):
     With A = d theta/d q and s = A^T r: d q''/d q = -M^-1 (K_abs + A^T diag(K_relax) A
     + dF/d delta s s^T), d q''/d q' = -M^-1 B.
     """
-    return _jac_at(y, _point_1(t, y, xi_a, xi_b, t_a, h, fm, fo, relax), fm, relax)
+    return _jac_at(y, point_1(t, y, xi_a, xi_b, t_a, h, fm, fo, relax), fm, relax)
 
 
 @njit_inline
@@ -279,7 +292,7 @@ def dfdt_t(pt, xi_a, xi_b, h, fm):
 @njit
 def finger_dfdt(t, y, xi_a, xi_b, t_a, h, fm, fo, coriolis, relax):
     """Explicit time derivative of :func:`finger_rhs`: (dq''/dxi) (xi_b - xi_a) / h."""
-    return _dfdt_at(y, _point_1(t, y, xi_a, xi_b, t_a, h, fm, fo, relax), xi_a, xi_b, h, fm)
+    return _dfdt_at(y, point_1(t, y, xi_a, xi_b, t_a, h, fm, fo, relax), xi_a, xi_b, h, fm)
 
 
 @njit
@@ -288,7 +301,7 @@ def finger_stage_1(t, y, xi_a, xi_b, t_a, h, fm, fo, coriolis, relax):
     terms (tendon force and slopes, M(q), contact stops, Maxwell branches) computed once: what
     ROS2's first stage needs (:func:`sma_grip_env.integrators.fixed_step.ros2_step_fused`).
     The same numbers as the three calls."""
-    pt = _point_1(t, y, xi_a, xi_b, t_a, h, fm, fo, relax)
+    pt = point_1(t, y, xi_a, xi_b, t_a, h, fm, fo, relax)
     return _rhs_at(y, pt, fm, coriolis, relax), _jac_at(y, pt, fm, relax), _dfdt_at(y, pt, xi_a, xi_b, h, fm)
 
 
@@ -297,7 +310,7 @@ def finger_stage_w(t, y, xi_a, xi_b, t_a, h, fm, fo, coriolis, relax):
     """:func:`finger_stage_1` with the Jacobian as its blocks (:func:`_jac_blocks`) instead of
     a dense matrix: the first stage of ROS2 with the finger's own W solve
     (:func:`finger_w_factor`, :func:`finger_w_solve`; docs/model.md §5.3)."""
-    pt = _point_1(t, y, xi_a, xi_b, t_a, h, fm, fo, relax)
+    pt = point_1(t, y, xi_a, xi_b, t_a, h, fm, fo, relax)
     return _rhs_at(y, pt, fm, coriolis, relax), _jac_blocks(pt, fm, relax), _dfdt_at(y, pt, xi_a, xi_b, h, fm)
 
 
