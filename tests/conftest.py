@@ -54,13 +54,22 @@ def run_python(code: str, *, drop_display: bool = False, timeout: float = 300.0)
 
 
 # The vector env's batched kernels (the lanes, serial and over threads, and the scalar env step
-# over threads), compiled by a second process beside the controller's warm-up below
+# over threads) and the planner's rollout, compiled by a second process beside the controller's
+# warm-up below
 _WARM_BATCHED = """
+import numpy as np
+import gymnasium as gym
+from sma_grip_env import system as S
+from sma_grip_env.controllers.optimal import rollout
 from sma_grip_env.envs.vector_env import SMAGripVectorEnv
 for n, parallel in ((64, False), (64, True), (2, True)):
     venv = SMAGripVectorEnv(num_envs=n, parallel=parallel)
     venv.reset(seed=0)
     venv.step(venv.action_space.sample())
+# the optimal planner's compiled rollout (a 0.1 s horizon: compiled, nothing planned)
+env = gym.make("sma_grip_env:SMAGrip-v0").unwrapped
+env.reset(seed=0)
+rollout(env.task, S.State(*(np.array(a[:1], dtype=float) for a in env.state)), [0.5], [np.nan], horizon_s=0.1)
 """
 
 
@@ -69,14 +78,19 @@ def pytest_configure(config):
     the on-disk cache) before the workers start; otherwise every worker compiles the same
     kernels at the same time from a cold cache (a fresh clone: +3 min of wall time). The numba
     compile is mostly numba's own typing and lowering (Python, one core: the single env's first
-    step took 188 s cold on a Zen 5 host, 185 s with LLVM at -O1), so the vector env's batched
-    kernels compile in a second process at the same time, on the other core (each process also
-    compiles the finger's equations they share, ~60 s: duplicated, but on a core that would
-    idle). Measured on a fresh clone there: the workers each compiled ~130-150 s of kernels
-    after a 205 s warm-up, 90 s of it the lanes, 45 s each the stability bench's finger step
-    for the array form of the finger model (now the tuple form, which the env compiles)."""
+    step took 176-217 s cold on a Zen 5 host, 185 s with LLVM at -O1), so once the task is built
+    (which compiles the finger's equations) the vector env's batched kernels and the planner's
+    rollout compile in a second process, on the other core. Measured on a fresh clone there
+    (docs/benchmarks.md, "The cold compile"): before, the workers each compiled ~130-150 s of
+    kernels after a 205 s warm-up, 90 s of it the lanes, 45 s each the stability bench's finger
+    step for the array form of the finger model (now the tuple form, which the env compiles)."""
     if hasattr(config, "workerinput") or not getattr(config.option, "numprocesses", None):
         return
+    import gymnasium as gym
+
+    # first the task (its stroke: the finger held austenitic, system._hold_xi_kernel, which
+    # compiles the finger's equations), then the second process, which loads them from the cache
+    gym.make("sma_grip_env:SMAGrip-v0")
     batched = subprocess.Popen([sys.executable, "-c", _WARM_BATCHED], cwd=str(REPO))
     try:
         _warm_up()
@@ -102,13 +116,10 @@ def _warm_up():
         venv.step(venv.action_space.sample())
     ev.run_episodes(make_controller("thermostat"), episodes=1, seed=0,
                     env_kwargs=ev.env_kwargs_for("default", n_cycles=1, max_episode_s=2.0))
-    # the optimal planner's compiled rollout (a 0.1 s horizon: compiled, nothing planned) and the
-    # array API's step (system.step: simulate, the CLI), which share one compiled step_env_1
+    # the array API's step (system.step: simulate, the CLI; the planner's rollout is the other
+    # process's)
     from sma_grip_env import system as S
-    from sma_grip_env.controllers.optimal import rollout
 
     env = gym.make("sma_grip_env:SMAGrip-v0").unwrapped
     env.reset(seed=0)
-    state = S.State(*(np.array(a[:1], dtype=float) for a in env.state))
-    rollout(env.task, state, [0.5], [np.nan], horizon_s=0.1)
-    S.step(state, 1.0, env.task.config.dt_s, env.task.model)
+    S.step(S.State(*(np.array(a[:1], dtype=float) for a in env.state)), 1.0, env.task.config.dt_s, env.task.model)
