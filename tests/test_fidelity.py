@@ -211,10 +211,11 @@ def test_thesis_env_equal_to_the_first_pass():
     dispatches its float64 transcendentals to AVX-512 loops (SVML's: seen on a Zen 5 host, numpy
     2.4) the numpy forms that build the model and the start state (the finger's inverse
     kinematics, the coil's derived quantities) differ from the AVX2 loops by an ulp, and the
-    trajectories by round-off: 2.2e-13 at most in the observations there, all of them passing
-    with numpy's AVX-512 features disabled (NPY_DISABLE_CPU_FEATURES="X86_V4 AVX512_ICL"). So:
-    the observations within 2 float32 ulp (a rounding of float64 values that differ by round-off
-    may flip) or 1e-12, the rewards within 1e-12 — a change of the physics moves them by far more."""
+    trajectories by round-off: 2.3e-13 at most in the observations there (scene `fast`) and
+    1.3e-15 in the rewards, the test passing as it was with numpy's AVX-512 features disabled
+    (NPY_DISABLE_CPU_FEATURES="X86_V4 AVX512_ICL"). So: the observations within 2 float32 ulp (a
+    rounding of float64 values that differ by round-off may flip) or 1e-12, the rewards within
+    1e-14 — a change of the physics moves them by far more."""
     from pathlib import Path
 
     import gymnasium as gym
@@ -235,7 +236,7 @@ def test_thesis_env_equal_to_the_first_pass():
                 obs, _ = env.reset()
         rows = np.array(rows)
         np.testing.assert_allclose(rows[:, :-1], rec[scene][:, :-1], rtol=2.5e-7, atol=1e-12, err_msg=scene)
-        np.testing.assert_allclose(rows[:, -1], rec[scene][:, -1], rtol=0.0, atol=1e-12, err_msg=scene)
+        np.testing.assert_allclose(rows[:, -1], rec[scene][:, -1], rtol=0.0, atol=1e-14, err_msg=scene)
 
 
 def test_kernel_applies_the_stress_shift():
