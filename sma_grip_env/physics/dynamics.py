@@ -151,8 +151,8 @@ def point_1(t, y, xi_a, xi_b, t_a, h, fm, fo, relax):
     the reference solution, the stability bench and the tests). Inlined, ``_point_1`` (~1,500
     statements of numba IR with the tendon solve) was typed and lowered again inside each of
     them, which was most of their cold compile (docs/benchmarks.md, "The cold compile"); the
-    env step's forms (:func:`finger_stage_w_into`, :func:`finger_stage_w_from_into`,
-    :func:`finger_rhs_into`) keep it inlined. The same numbers either way."""
+    env step's forms (:func:`finger_stage_w_into`, :func:`finger_rhs_into`) keep it inlined
+    (:func:`finger_stage_w_from_into` inlines :func:`_point_from`). The same numbers either way."""
     return _point_1(t, y, xi_a, xi_b, t_a, h, fm, fo, relax)
 
 
