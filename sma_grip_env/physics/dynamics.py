@@ -146,13 +146,15 @@ def rhs_t(y, pt, fm, coriolis, relax):
 @njit
 def point_1(t, y, xi_a, xi_b, t_a, h, fm, fo, relax):
     """:func:`_point_1` as a compiled call, not inlined: the shared terms for the forms of the
-    right-hand side off the env's step (:func:`finger_rhs`, :func:`finger_jac`,
-    :func:`finger_dfdt`, :func:`finger_stage_1`, :func:`finger_stage_w`: the other integrators,
-    the reference solution, the stability bench and the tests). Inlined, ``_point_1`` (~1,500
+    right-hand side that no integrator's inner loop calls per stage (:func:`finger_jac`,
+    :func:`finger_dfdt`: once per step of the implicit methods; :func:`finger_stage_1`,
+    :func:`finger_stage_w`: the tests and the stability bench). Inlined, ``_point_1`` (~1,500
     statements of numba IR with the tendon solve) was typed and lowered again inside each of
-    them, which was most of their cold compile (docs/benchmarks.md, "The cold compile"); the
-    env step's forms (:func:`finger_stage_w_into`, :func:`finger_rhs_into`) keep it inlined
-    (:func:`finger_stage_w_from_into` inlines :func:`_point_from`). The same numbers either way."""
+    them, which was most of their cold compile (docs/benchmarks.md, "The cold compile").
+    :func:`finger_rhs` keeps it inlined (RK4 and Euler call it at every stage: through this
+    call they ran 3-8 % slower), as do the env step's forms (:func:`finger_stage_w_into`,
+    :func:`finger_rhs_into`; :func:`finger_stage_w_from_into` inlines :func:`_point_from`).
+    The same numbers either way."""
     return _point_1(t, y, xi_a, xi_b, t_a, h, fm, fo, relax)
 
 
@@ -165,7 +167,7 @@ def finger_rhs(t, y, xi_a, xi_b, t_a, h, fm, fo, coriolis, relax):
     theta_v' = (theta - theta_v) / relax_time_s, or the Eyring flow law of
     :func:`physics.finger.maxwell_rate_1` when the preset sets a flow angle.
     """
-    return _rhs_at(y, point_1(t, y, xi_a, xi_b, t_a, h, fm, fo, relax), fm, coriolis, relax)
+    return _rhs_at(y, _point_1(t, y, xi_a, xi_b, t_a, h, fm, fo, relax), fm, coriolis, relax)
 
 
 @njit
