@@ -42,7 +42,7 @@ from .physics import finger as fg
 from .physics import kinetics as kn
 from .physics import tendon as td
 from .physics import thermal
-from .physics._jit import entry_point, njit, njit_inline
+from .physics._jit import borrowed, entry_point, njit, njit_inline
 from .physics.dynamics import finger_dfdt, finger_jac, finger_rhs, finger_rhs_into, finger_stage_w_from_into, \
     finger_stage_w_into, finger_w_factor, finger_w_solve
 from .physics.tendon import ForceK, tendon_1, tendon_force_1, tendon_force_of_excursion_1
@@ -249,7 +249,8 @@ def step_env_1(Te, xe, y, i, dt, n_sub, p, th, kin, fm, fo, dynamic, method, cor
     i^2 R(xi_k) h and the heat convected and radiated by the enthalpy sub-steps (0 on the
     closed-form path). The finger's sub-steps share one scratch array (:func:`finger_step_into`)."""
     h = dt / n_sub
-    work = np.empty((4, y.shape[0]))
+    scratch = np.empty((4, y.shape[0]))
+    work = borrowed(scratch)  # (scratch is used again after the sub-steps: it lives until then)
     J = 0.0
     Cv = 0.0
     for k in range(n_sub):
@@ -260,6 +261,7 @@ def step_env_1(Te, xe, y, i, dt, n_sub, p, th, kin, fm, fo, dynamic, method, cor
             finger_substep_1(method, k, h, y, xe, x1, fm, fo, coriolis, relax, work, shift, Fr)
         Te = T1
         xe = x1
+    scratch[0, 0] = 0.0  # (the last use of the array that owns work)
     if not dynamic:
         th0 = np.array([y[0], y[1] - y[0], y[2] - y[1]])
         theta, ok = _equilibrium_status(xe, th0, fm, fo)

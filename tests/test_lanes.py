@@ -179,7 +179,9 @@ _FUNCS = [("cos", lambda x, o, v: vm.map_into(vm.Fn.cos, x, o, v), math.cos, (-4
 
 @pytest.mark.parametrize("name,fn,ref,span", _FUNCS, ids=[f[0] for f in _FUNCS])
 def test_vecmath_scalar_path_is_libm_and_vector_path_within_4_ulp(name, fn, ref, span):
-    x = np.random.default_rng(0).uniform(*span, 1027)  # not a multiple of 4: the scalar tail too
+    # 1031 = 128 * 8 + 4 + 3: with AVX-512 eight at a time, then four, then the scalar tail (with
+    # AVX2 alone 257 * 4 and the same tail)
+    x = np.random.default_rng(0).uniform(*span, 1031)
     want = np.array([ref(t) for t in x])
     out = np.empty_like(x)
     fn(x, out, False)
@@ -187,7 +189,7 @@ def test_vecmath_scalar_path_is_libm_and_vector_path_within_4_ulp(name, fn, ref,
     fn(x, out, True)
     ulp = np.abs(out - want) / np.spacing(np.abs(want))
     assert ulp.max() <= 4.0, ulp.max()
-    assert np.array_equal(out[1024:], want[1024:])
+    assert np.array_equal(out[1028:], want[1028:])
 
 
 @pytest.mark.slow

@@ -96,7 +96,7 @@ from ..params.base import ParameterError
 from ..physics import finger as fg
 from ..physics import thermal
 from ..physics.tendon import tendon_1
-from ..physics._jit import njit
+from ..physics._jit import borrowed, njit
 from .base import OBS_T_C, OBS_XI, OPENING, Controller
 
 STUCK_S = 0.3            # closing: drop a candidate whose finger has not advanced ...
@@ -199,6 +199,8 @@ def _rollout_kernel(P, Pe, X, XI, sched, bound, max_steps, prune, record, rec, n
     rows of ``X`` (each candidate's last state: at the open crossing when it finished) and,
     with ``record``, the currents (``rec``, ``n_rec``). Returns 0, or 1 if a current was not
     finite."""
+    # (borrowed: the candidates' row views and the force table, a view of P, count no references)
+    P, X, XI, sched, res = borrowed(P), borrowed(X), borrowed(XI), borrowed(sched), borrowed(res)
     fm, fo, tkk, stp = K._shared_params(P)
     th, kin = K._env_params(Pe, 0)
     B = X.shape[0]

@@ -26,6 +26,7 @@ import numpy as np
 
 from .. import system as S
 from ..physics import kinetics as kn
+from ..physics._jit import entry_point
 from ..physics import thermal
 from . import kernel as K
 from . import lanes
@@ -150,6 +151,15 @@ def transition_single(p: Params, Pe: np.ndarray, buf: K.Buffers) -> tuple:
     reward, cost, terminated, truncated, cycle_done, current_A, temperature_C, episode_cost,
     phase) (:func:`kernel.env_step_single`)."""
     return K.env_step_single(p.shared, Pe, buf.X, buf.XI, buf.obs)
+
+
+def transition_single_entry(p: Params, Pe: np.ndarray, buf: K.Buffers):
+    """The compiled function of :func:`transition_single` for these arrays' types
+    (:func:`sma_grip_env.physics._jit.entry_point`: called as ``f(p.shared, Pe, buf.X, buf.XI,
+    buf.obs)``, without numba's per-call type resolution — a quarter of the dispatcher's ~1 µs
+    per call; the single env binds it to its buffers at reset). Later calls must pass arrays of
+    the same types (every env's buffers and parameter sets are)."""
+    return entry_point(K.env_step_single, (p.shared, Pe, buf.X, buf.XI, buf.obs))
 
 
 def observe(p: Params, Pe: np.ndarray, buf: K.Buffers, idx) -> np.ndarray:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 from typing import Any
 
 import gymnasium as gym
@@ -163,6 +164,8 @@ class SMAGripEnv(core.BufferViews, gym.Env):
         self._views = K.views(self._buf)   # State / Book views of the buffers (follow every step)
         self._obs0 = self._buf.obs[0]      # the observation row (a view; copied into each step's return)
         self._Pe = self._core.nominal_set   # this episode's parameter set (kernel.ENV layout)
+        self._entries: dict[bool, Any] = {}  # the compiled step by the parameter set's writeability
+        self._step = None                    # it, bound to this episode's arrays (_bind)
 
     @property
     def task(self) -> tk.Task:
@@ -184,6 +187,7 @@ class SMAGripEnv(core.BufferViews, gym.Env):
         Pe = np.empty_like(self._core.nominal_set) if randomize else self._core.nominal_set
         self.sampled = core.reset_envs(self._core, buf, Pe, [0], [self.np_random], randomize, T0)[0]
         self._Pe = Pe
+        self._step = self._bind(Pe)
         self._task = None if self.sampled else self._base_task
         self.state, self.book = self._views
         self.last_current_A = 0.0
@@ -201,7 +205,7 @@ class SMAGripEnv(core.BufferViews, gym.Env):
         else:
             buf.action[0] = K.real_actions(action, 1)[0]
         status, reward, cost, terminated, truncated, cycle_done, current, temperature_C, episode_cost, phase = \
-            core.transition_single(self._core, self._Pe, buf)
+            self._step()
         if status:
             if status == K.BAD_ACTION:
                 raise ValueError(f"action must be finite, got {np.asarray(action).tolist()}")
@@ -216,14 +220,26 @@ class SMAGripEnv(core.BufferViews, gym.Env):
             self.render()
         return self._obs0.copy(), reward, terminated, truncated, info
 
+    def _bind(self, Pe: np.ndarray):
+        """:func:`core.transition_single` of this env's buffers and parameter set ``Pe``, as a
+        call without arguments to the compiled step (:func:`core.transition_single_entry`)."""
+        entry = self._entries.get(Pe.flags.writeable)
+        if entry is None:
+            entry = self._entries[Pe.flags.writeable] = core.transition_single_entry(self._core, Pe, self._buf)
+        buf = self._buf
+        return functools.partial(entry, self._core.shared, Pe, buf.X, buf.XI, buf.obs)
+
     def __getstate__(self):
         d = super().__getstate__()
         d["_obs0"] = None   # a view into _buf: rebuilt on unpickling
+        d["_entries"], d["_step"] = {}, None  # compiled functions: bound again on unpickling
         return d
 
     def __setstate__(self, d):
         super().__setstate__(d)
         self._obs0 = self._buf.obs[0]
+        if self.state is not None:
+            self._step = self._bind(self._Pe)
 
     def render(self):
         if self.render_mode is None:

@@ -32,7 +32,7 @@ from ..integrators import Integrator
 from ..params import KELVIN_OFFSET
 from ..physics import finger as fg
 from ..physics import thermal
-from ..physics._jit import njit, njit_inline, njit_parallel, prange
+from ..physics._jit import borrowed, njit, njit_inline, njit_parallel, prange
 from ..physics.layout import Columns, Flat
 from . import task as tk
 from .observation import N_OBS, N_OBS_MARKOV, force_1, observe_1, observe_markov_1
@@ -257,7 +257,8 @@ def env_step(P, Pe, X, XI, obs):
     """
     if not _actions_finite(X):
         return BAD_ACTION
-    fm, fo, tkk, stp = _shared_params(P)
+    fm, fo, tkk, stp = _shared_params(borrowed(P))  # (borrowed: the force table, a view of P, counts no references)
+    X, XI, obs = borrowed(X), borrowed(XI), borrowed(obs)  # (the caller holds the arrays)
     status = OK
     for e in range(X.shape[0]):
         if _env_step_one(e, Pe, X, XI, obs, fm, fo, tkk, stp) != OK:
@@ -281,8 +282,8 @@ def env_step_single(P, Pe, X, XI, obs):
 
 @njit
 def _env_step_at(e, P, Pe, X, XI, obs):
-    fm, fo, tkk, stp = _shared_params(P)
-    return _env_step_one(e, Pe, X, XI, obs, fm, fo, tkk, stp)
+    fm, fo, tkk, stp = _shared_params(borrowed(P))  # (borrowed: the force table, a view of P, counts no references)
+    return _env_step_one(e, Pe, borrowed(X), borrowed(XI), borrowed(obs), fm, fo, tkk, stp)
 
 
 @njit_parallel
@@ -304,7 +305,7 @@ def env_step_parallel(P, Pe, X, XI, obs):
 @njit
 def env_observe(P, Pe, X, XI, idx, obs):
     """The observation of envs ``idx`` (after a reset) into ``obs[idx]``."""
-    fm, fo, tkk, stp = _shared_params(P)
+    fm, fo, tkk, stp = _shared_params(borrowed(P))  # (borrowed: the force table, a view of P, counts no references)
     for e in idx:
         x = X[e]
         observe_1(x[X_T], x[X_XI], x[X_Q], x[X_Q + 1], x[X_Q + 2], x[X_QD], x[X_QD + 1], x[X_QD + 2],

@@ -14,7 +14,7 @@ sub-step, in passes over all envs (docs/model.md §5.1, §5.3; docs/benchmarks.m
    moved together and run in lock-step with their sines and cosines over them alone); any
    other thermal law per env as :func:`sma_grip_env.physics.thermal.substep_1`;
 3. the links' cosines and sines and the Eyring dashpots' ``expm1`` for the whole block
-   (:mod:`sma_grip_env.physics.vecmath`: libmvec, four envs per instruction);
+   (:mod:`sma_grip_env.physics.vecmath`: libmvec, four envs per call, eight with AVX-512);
 4. per lane, in structure-of-arrays rows: the shared terms, f, f_t, the Jacobian blocks, the
    W factor and the first stage (:func:`sma_grip_env.physics.dynamics.rhs_t`,
    :func:`~sma_grip_env.physics.dynamics.dfdt_t`, ``finger_w_factor``, ``finger_w_solve_t``,
@@ -41,8 +41,6 @@ import math
 
 import llvmlite.binding as _llvm
 import numpy as np
-from numba.core import cgutils
-from numba.extending import intrinsic
 
 from .. import system as sy
 from ..integrators import Integrator
@@ -54,7 +52,7 @@ from ..physics import kinetics as kn
 from ..physics import tendon as td
 from ..physics import thermal
 from ..physics import vecmath as vm
-from ..physics._jit import njit, njit_inline, njit_parallel, prange
+from ..physics._jit import borrowed, njit, njit_inline, njit_parallel, prange
 from . import task as tk
 from .kernel import (BAD_ACTION, NON_FINITE, OK, X_ACTION, X_OUT, X_Q, X_T, X_XI, _actions_finite, _env_params,
                      _env_step_one, _excursion, _shared_params, after_physics_from_1, ends_1, finish_1, put_physics_1,
@@ -156,20 +154,6 @@ N_Q = 24
 # rows of _lanes' per-env values V that _solve_args reads or writes (T, the current, the stress
 # shifts, the enthalpy step's G at its start, xi of its predictor, T, P and G at its midpoint)
 V_T, V_CUR, V_SA, V_SM, V_G0, V_XP, V_TM, V_PM, V_GM = 0, 3, 5, 6, 7, 8, 9, 10, 11
-
-
-@intrinsic
-def _borrowed(typingctx, arr):
-    """``arr`` without its memory's reference count: the same data, shape and strides, no
-    meminfo, so that the row views the per-env loops take of it (``X[e]``, ``x[X_OUT:]``)
-    count no references (numba's reference counts are atomic: ~10 views per env-step were ~5 %
-    of the lanes' time). The caller keeps ``arr`` alive while the result is used."""
-    def codegen(context, builder, signature, args):
-        a = cgutils.create_struct_proxy(arr)(context, builder, value=args[0])
-        a.meminfo = cgutils.get_null_value(a.meminfo.type)
-        a.parent = cgutils.get_null_value(a.parent.type)
-        return a._getvalue()
-    return arr(arr), codegen
 
 
 @njit_inline
@@ -555,7 +539,7 @@ def _lanes(lo, hi, Pe, X, XI, obs, fm, fo, tkk, stp, vector):
     """Envs ``lo``..``hi - 1`` (at most :data:`LANES`) of :func:`env_step_lanes` (lanes_apply(stp)
     holds); lanes past ``hi - lo`` compute copies of the first env and are discarded."""
     n = hi - lo
-    X, XI, obs = _borrowed(X), _borrowed(XI), _borrowed(obs)  # (the caller holds the arrays)
+    X, XI, obs = borrowed(X), borrowed(XI), borrowed(obs)  # (the caller holds the arrays)
     relax = stp.relaxation
     ny = 9 if relax else 6
     eyring = relax and fm.relax_flow_angle_rad > 0.0
@@ -728,7 +712,7 @@ def _lanes(lo, hi, Pe, X, XI, obs, fm, fo, tkk, stp, vector):
 @njit
 def _block(P, Pe, X, XI, obs, lo, hi, vector):
     """Envs lo..hi-1 of the batch: the lanes, or the scalar env step where they do not apply."""
-    fm, fo, tkk, stp = _shared_params(P)
+    fm, fo, tkk, stp = _shared_params(borrowed(P))  # (borrowed: the force table, a view of P, counts no references)
     if lanes_apply(stp):
         return _lanes(lo, hi, Pe, X, XI, obs, fm, fo, tkk, stp, vector)
     status = OK

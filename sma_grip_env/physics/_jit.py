@@ -17,6 +17,9 @@ import os
 from pathlib import Path
 
 import numba as nb
+from numba.core import cgutils
+from numba import types
+from numba.extending import intrinsic, overload
 
 
 def _source_hash(environ=os.environ) -> str:
@@ -62,6 +65,34 @@ def entry_point(dispatcher, args):
     dispatcher.compile(tys)
     cres = dispatcher.overloads.get(tys)
     return dispatcher if cres is None else cres.entry_point
+
+
+def borrowed(arr):
+    """``arr`` without its memory's reference count: the same data, shape and strides, no
+    meminfo, so that the views taken of it (``X[e]``, ``work[0]``) and the calls it is passed
+    through count no references. numba's reference counts are atomic increments and
+    decrements, and the views and calls of one env step made hundreds of them (profiled: ~17 %
+    of a single env's step, ~3 % of the lanes'). The caller keeps ``arr`` alive while the
+    result is used (an argument of the caller, or an array it uses again after the last use
+    of the result). In Python (a kernel's ``py_func``, ``scripts/count_flops.py``) it is
+    ``arr`` itself."""
+    return arr
+
+
+@intrinsic
+def _borrowed(typingctx, arr):
+    def codegen(context, builder, signature, args):
+        a = cgutils.create_struct_proxy(arr)(context, builder, value=args[0])
+        a.meminfo = cgutils.get_null_value(a.meminfo.type)
+        a.parent = cgutils.get_null_value(a.parent.type)
+        return a._getvalue()
+    return arr(arr), codegen
+
+
+@overload(borrowed, inline="always")
+def _borrowed_compiled(arr):
+    if isinstance(arr, types.Array):
+        return lambda arr: _borrowed(arr)
 
 
 # Batch drivers whose items are independent (the vector env's step) run their loop with
