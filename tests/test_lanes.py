@@ -225,3 +225,34 @@ def test_vector_math_off_has_a_cache_of_its_own():
     on, off = _jit._source_hash({}), _jit._source_hash({"SMA_GRIP_VECTOR_MATH": "0"})
     assert on != off
     assert _jit._source_hash({"SMA_GRIP_VECTOR_MATH": "1"}) == on
+
+
+
+# ------------------------------------------------------------------ borrowed arrays
+def test_borrowed_array_is_the_same_data_and_leaves_the_owner_alone():
+    # physics._jit.borrowed (docs/benchmarks.md "Reference counts, a direct call, AVX-512
+    # libmvec"): compiled, the same data, shape and strides without the meminfo — views of it
+    # read and write the caller's array, and the caller's array keeps its references (a
+    # borrowed array released like an owned one would drop them); in Python the array itself
+    import numba
+
+    from sma_grip_env.physics._jit import borrowed
+
+    @numba.njit(error_model="numpy")
+    def scale_rows(X, c):
+        Y = borrowed(X)
+        s = 0.0
+        for e in range(Y.shape[0]):
+            y = Y[e]
+            y[1] = c * y[0]
+            s += y[1]
+        return s, Y.shape[0], Y.shape[1], Y.strides[0]
+
+    X = np.arange(12.0).reshape(6, 2)
+    refs = sys.getrefcount(X)
+    for _ in range(1000):
+        s, n, m, stride = scale_rows(X, 2.0)
+    assert (s, n, m, stride) == (2.0 * X[:, 0].sum(), 6, 2, 16)
+    assert np.array_equal(X[:, 1], 2.0 * X[:, 0])
+    assert sys.getrefcount(X) == refs
+    assert borrowed(X) is X
