@@ -26,8 +26,8 @@ import numpy as np
 
 from .. import system as S
 from ..physics import kinetics as kn
-from ..physics._jit import entry_point
 from ..physics import thermal
+from ..physics._jit import entry_point
 from . import kernel as K
 from . import lanes
 from . import task as tk

@@ -17,8 +17,8 @@ import os
 from pathlib import Path
 
 import numba as nb
-from numba.core import cgutils
 from numba import types
+from numba.core import cgutils
 from numba.extending import intrinsic, overload
 
 
@@ -72,7 +72,7 @@ def borrowed(arr):
     meminfo, so that the views taken of it (``X[e]``, ``work[0]``) and the calls it is passed
     through count no references. numba's reference counts are atomic increments and
     decrements, and the views and calls of one env step made hundreds of them (profiled: ~17 %
-    of a single env's step, ~3 % of the lanes'). The caller keeps ``arr`` alive while the
+    of a single env's step, ~2 % of the lanes'). The caller keeps ``arr`` alive while the
     result is used (an argument of the caller, or an array it uses again after the last use
     of the result). In Python (a kernel's ``py_func``, ``scripts/count_flops.py``) it is
     ``arr`` itself."""
