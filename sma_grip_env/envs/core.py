@@ -146,19 +146,14 @@ def transition(p: Params, Pe: np.ndarray, buf: K.Buffers, parallel: bool = False
     return (K.env_step_parallel if parallel else K.env_step)(p.shared, Pe, buf.X, buf.XI, buf.obs)
 
 
-def transition_single(p: Params, Pe: np.ndarray, buf: K.Buffers) -> tuple:
-    """:func:`transition` of a batch of one, returning its outputs as Python scalars: (status,
-    reward, cost, terminated, truncated, cycle_done, current_A, temperature_C, episode_cost,
-    phase) (:func:`kernel.env_step_single`)."""
-    return K.env_step_single(p.shared, Pe, buf.X, buf.XI, buf.obs)
-
-
 def transition_single_entry(p: Params, Pe: np.ndarray, buf: K.Buffers):
-    """The compiled function of :func:`transition_single` for these arrays' types
-    (:func:`sma_grip_env.physics._jit.entry_point`: called as ``f(p.shared, Pe, buf.X, buf.XI,
-    buf.obs)``, without numba's per-call type resolution — a quarter of the dispatcher's ~1 µs
-    per call; the single env binds it to its buffers at reset). Later calls must pass arrays of
-    the same types (every env's buffers and parameter sets are)."""
+    """:func:`transition` of a batch of one as the compiled function ``f(p.shared, Pe, buf.X,
+    buf.XI, buf.obs)`` for these arrays' types (:func:`sma_grip_env.physics._jit.entry_point`:
+    no per-call type resolution by numba's dispatcher, 0.58 against 0.77 µs a call; the single
+    env binds it to its buffers at reset). It returns env 0's outputs as Python scalars:
+    (status, reward, cost, terminated, truncated, cycle_done, current_A, temperature_C,
+    episode_cost, phase) (:func:`kernel.env_step_single`). Later calls must pass arrays of the
+    same types (every env's buffers and parameter sets are)."""
     return entry_point(K.env_step_single, (p.shared, Pe, buf.X, buf.XI, buf.obs))
 
 

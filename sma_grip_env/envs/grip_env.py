@@ -221,8 +221,8 @@ class SMAGripEnv(core.BufferViews, gym.Env):
         return self._obs0.copy(), reward, terminated, truncated, info
 
     def _bind(self, Pe: np.ndarray):
-        """:func:`core.transition_single` of this env's buffers and parameter set ``Pe``, as a
-        call without arguments to the compiled step (:func:`core.transition_single_entry`)."""
+        """The compiled step (:func:`core.transition_single_entry`) bound to this env's buffers
+        and parameter set ``Pe``: a call without arguments."""
         entry = self._entries.get(Pe.flags.writeable)
         if entry is None:
             entry = self._entries[Pe.flags.writeable] = core.transition_single_entry(self._core, Pe, self._buf)

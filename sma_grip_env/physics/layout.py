@@ -214,8 +214,10 @@ class Flat:
 
     def compiled_unpack(self, name: str, owner: str):
         """A compiled ``name(P)`` returning the blocks' *tuple form* (arrays as tuples, 3x3
-        matrices as row tuples, the tail as a view of ``P``): no arrays inside, so passing
-        them through compiled calls costs no reference counting."""
+        matrices as row tuples, the tail as a view of ``P``): no arrays inside but the tail,
+        so passing them through compiled calls costs no reference counting once the caller
+        passes ``P`` borrowed (:func:`sma_grip_env.physics._jit.borrowed`; the kernels do). From
+        Python it takes ``P`` itself: a view of a borrowed ``P`` must not outlive the call."""
         names = _globals(self.blocks)
         parts = []
         for j, b in enumerate(self.blocks):

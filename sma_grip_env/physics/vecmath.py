@@ -51,13 +51,18 @@ def _available() -> bool:
     if lib is None:
         return False
     try:
-        lib_handle = ctypes.CDLL(lib)
-        for name in ("cos", "sin", "expm1", "exp", "log", "log1p"):
-            getattr(lib_handle, f"_ZGVdN4v_{name}")
+        if not _exports(lib, "_ZGVdN4v_"):
+            return False
         llvm.load_library_permanently(lib)
-    except (OSError, AttributeError, RuntimeError):
+    except (OSError, RuntimeError):
         return False
     return True
+
+
+def _exports(lib: str, prefix: str) -> bool:
+    """Whether the library ``lib`` has ``<prefix><name>`` for every function :class:`Fn` names."""
+    handle = ctypes.CDLL(lib)
+    return all(hasattr(handle, prefix + name) for name in ("cos", "sin", "expm1", "exp", "log", "log1p"))
 
 
 AVAILABLE = _available()
@@ -65,19 +70,10 @@ AVAILABLE = _available()
 
 
 def _available8() -> bool:
-    if not AVAILABLE:
-        return False
     import llvmlite.binding as llvm
 
-    if not llvm.get_host_cpu_features().get("avx512f", False):
-        return False
-    lib_handle = ctypes.CDLL(ctypes.util.find_library("mvec"))
-    try:
-        for name in ("cos", "sin", "expm1", "exp", "log", "log1p"):
-            getattr(lib_handle, f"_ZGVeN8v_{name}")
-    except AttributeError:
-        return False
-    return True
+    return (AVAILABLE and llvm.get_host_cpu_features().get("avx512f", False)
+            and _exports(ctypes.util.find_library("mvec"), "_ZGVeN8v_"))
 
 
 AVAILABLE8 = _available8()
